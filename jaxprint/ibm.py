@@ -28,7 +28,8 @@ interpolation reproduces linear velocity fields exactly (tested in ``tests/test_
 Conventions: lattice node ``(i, j, k)`` sits at position ``(i, j, k)`` in lattice units; vertex positions
 are in lattice units too; indices wrap around the grid (periodic). Along a non-periodic direction the cell must
 stay at least half a kernel width away from the walls (the solid nodes' velocity is the wall velocity and a force
-spread onto them is lost); :func:`support_clearance` reports the smallest distance so a scene can stop cleanly.
+spread onto them is lost); :func:`solid_weight` reports how much of each vertex's kernel reaches into the
+walls, so a scene can stop cleanly.
 Everything is pure, ``jit``-able and differentiable with respect to the vertex positions, the forces and the
 velocity field.
 """
@@ -50,7 +51,7 @@ __all__ = [
     "interpolate",
     "spread",
     "advect",
-    "support_clearance",
+    "solid_weight",
 ]
 
 Kernel = Literal["trilinear", "roma3", "peskin4"]
@@ -170,19 +171,13 @@ def advect(
     return positions + dt * interpolate(velocity, positions, kernel).astype(positions.dtype)
 
 
-def support_clearance(
-    positions: jax.Array, shape, periodic: tuple[bool, bool, bool], kernel: Kernel
-) -> jax.Array:
-    """Smallest distance (lattice units) between a vertex's kernel support and the first solid layer of a
-    non-periodic direction, assuming the walls of :mod:`jaxprint.lbm` at ``−½`` and ``n − ½``; negative once
-    a support reaches into a wall. ``inf`` if every direction is periodic."""
-    half = 0.5 * support_width(kernel)
-    gaps = []
-    for d in range(3):
-        if not periodic[d]:
-            low = positions[:, d] + 0.5 - half
-            high = (shape[d] - 0.5) - positions[:, d] - half
-            gaps.append(jnp.minimum(low, high))
-    if not gaps:
-        return jnp.asarray(jnp.inf, positions.dtype)
-    return jnp.min(jnp.stack(gaps))
+def solid_weight(positions: jax.Array, solid: jax.Array, kernel: Kernel) -> jax.Array:
+    """Per vertex, the kernel weight that falls on non-fluid nodes (0 … 1; ``solid`` is a boolean grid).
+
+    Zero while every vertex's support lies in the fluid. A positive value means the cell touches a wall
+    within the kernel width: the interpolated velocity then mixes in the wall nodes' and part of the spread
+    force is lost, so a scene reports (or stops at) the first such vertex.
+    """
+    solid = jnp.asarray(solid)
+    index, weight = stencil(positions, solid.shape, kernel)
+    return jnp.sum(jnp.where(solid.reshape(-1)[index], weight, 0.0), axis=1)

@@ -176,6 +176,7 @@ def run(
     metadata: Mapping[str, Any] | None = None,
     on_block: Callable[[Any, int], None] | None = None,
     blow_up_hint: str = "",
+    checkpoint_every: int = 1,
 ) -> tuple[Any, RunInfo]:
     """Advance ``state`` to step ``n_steps`` in blocks of ``interval`` steps.
 
@@ -191,6 +192,8 @@ def run(
         metadata: JSON-serialisable description of the run, stored in and checked against the checkpoint.
         on_block: called as ``on_block(state, step)`` after every block (outputs, progress bars).
         blow_up_hint: appended to the :class:`BlowUp` message (e.g. which parameter to change).
+        checkpoint_every: write the checkpoint after every this many blocks (and after the last one), so
+            outputs can be recorded every block and checkpoints less often.
 
     Returns:
         ``(state, RunInfo)``.
@@ -218,14 +221,20 @@ def run(
     start_step = step
     if step > n_steps:
         raise ValueError(f"run: the checkpoint is at step {step}, beyond the requested n_steps = {n_steps}")
+    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
+        raise ValueError(
+            f"run: parameter 'checkpoint_every' = {checkpoint_every!r} must be a positive integer"
+        )
     written = 0
+    blocks = 0
     while step < n_steps:
         n = min(int(interval), n_steps - step)
         new_state = advance(state, n)
         if find_non_finite(new_state) is not None:
             raise _locate_blow_up(advance, state, step, n, blow_up_hint)
         state, step = new_state, step + n
-        if checkpoint is not None:
+        blocks += 1
+        if checkpoint is not None and (blocks % checkpoint_every == 0 or step == n_steps):
             save_checkpoint(checkpoint, state, step, metadata)
             written += 1
         if on_block is not None:

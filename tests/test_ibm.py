@@ -129,8 +129,12 @@ def test_bad_kernel_and_field():
         ibm.interpolate(jnp.zeros((3, 4, 4)), jnp.zeros((1, 3)))
 
 
-def test_support_clearance():
-    p = jnp.array([[5.0, 2.0, 3.0]])
-    assert float(ibm.support_clearance(p, (10, 10, 10), (True, True, True), "peskin4")) == np.inf
-    # wall at -0.5: peskin4 support reaches 2 nodes to each side: 2.0 + 0.5 - 2 = 0.5
-    np.testing.assert_allclose(ibm.support_clearance(p, (10, 10, 10), (True, False, True), "peskin4"), 0.5)
+def test_solid_weight():
+    solid = np.zeros((10, 10, 10), bool)
+    solid[:, 0, :] = True  # a wall layer at y = 0 (half-way wall at y = 0.5)
+    p = jnp.array([[5.0, 3.0, 3.0], [5.0, 1.2, 3.0]])
+    # peskin4 at y = 3 reaches y = 1..5 (weight at distance 2 is zero): clear; at y = 1.2 it reaches y = 0
+    w = ibm.solid_weight(p, jnp.asarray(solid), "peskin4")
+    assert float(w[0]) == 0.0
+    np.testing.assert_allclose(w[1], ibm.kernel_weights(jnp.asarray(1.2), "peskin4"), rtol=1e-14)
+    assert float(ibm.solid_weight(p, jnp.asarray(solid), "trilinear")[1]) == 0.0

@@ -94,3 +94,20 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="n_steps"):
         runner.run(_advance, _initial(), -1, interval=2)
     assert runner.find_non_finite(_initial()) is None
+
+
+def test_checkpoint_every_k_blocks(tmp_path):
+    path = tmp_path / "run.h5"
+    steps = []
+    _, info = runner.run(
+        _advance,
+        _initial(),
+        35,
+        interval=5,
+        checkpoint=path,
+        checkpoint_every=3,
+        on_block=lambda s, k: steps.append(k),
+    )
+    assert steps == [5, 10, 15, 20, 25, 30, 35]
+    assert info.checkpoints == 3  # after blocks 3 and 6, and the last one
+    assert runner.load_checkpoint(path, _initial())[1] == 35
