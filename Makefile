@@ -22,7 +22,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/pipe_accuracy.py
+	$(BIN)/jaxprint bench
 
 lint: $(STAMP)
 	$(BIN)/ruff check jaxprint tests benchmarks

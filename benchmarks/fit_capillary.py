@@ -38,12 +38,7 @@ measuring.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
-import platform
-import re
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -52,13 +47,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)  # the pipe solver needs float64 (scripts, not the library, set it)
 
+import _common  # noqa: E402  (benchmarks/_common.py: this folder is on sys.path)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-import optimistix  # noqa: E402
 import scipy  # noqa: E402
 import scipy.optimize  # noqa: E402
 
-import jaxprint  # noqa: E402
 from jaxprint import io, pipe, rheology  # noqa: E402
 from jaxprint.fit import _least_squares, capillary  # noqa: E402
 
@@ -69,8 +63,8 @@ DENSITY = 1000.0  # kg/m^3, as the CSV header says
 RADIUS, LENGTH = 275.5e-6, 28e-3
 DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "fit_capillary.json"
 DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "fit_capillary_quick.json"
-START_MARKER = "<!-- fit_capillary:start -->"
-END_MARKER = "<!-- fit_capillary:end -->"
+#: the section of docs/benchmarks.md this script regenerates (``jaxprint bench`` finds scripts by it)
+SECTION = "fit_capillary"
 PARAMETERS = capillary.MODELS["cross"]  # ln η0, ln K, logit α on (0, 1)
 NAMES = tuple(p.name for p in PARAMETERS)
 TIGHT = 1e-10
@@ -232,59 +226,14 @@ def scipy_fit(data, z0, options: dict) -> dict:
 # ----------------------------------------------------------------------------------------------- timing
 
 
+MACHINE_KEYS = (
+    *("cpu_model", "cpu_count", "cpus_available", "platform", "python", "jax", "jaxlib", "numpy", "scipy"),
+    *("optimistix", "backend", "x64", "date", "jaxprint_version", "git"),
+)
+
+
 def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        available = len(os.sched_getaffinity(0))
-    except AttributeError:
-        available = os.cpu_count()
-    try:
-        import jaxlib
-
-        jaxlib_version = jaxlib.__version__
-    except (ImportError, AttributeError):
-        jaxlib_version = "unknown"
-    return {
-        "cpu_model": cpu,
-        "cpu_count": os.cpu_count(),
-        "cpus_available": available,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": jaxlib_version,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "optimistix": getattr(optimistix, "__version__", "unknown"),
-        "backend": jax.default_backend(),
-        "x64": bool(jax.config.jax_enable_x64),
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "jaxprint_version": getattr(jaxprint, "__version__", "unknown"),
-        "git": _git_state(),
-    }
-
-
-def _load_average():
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
-
-
-def _git_state():
-    try:
-        run = {"cwd": REPO, "capture_output": True, "text": True, "check": True, "timeout": 10}
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], **run).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], **run).stdout.strip()
-        return {"commit": commit, "modified_tracked_files": bool(dirty)}
-    except (OSError, subprocess.SubprocessError):
-        return None
+    return _common.machine_info(MACHINE_KEYS)
 
 
 def _stats(seconds) -> dict:
@@ -300,7 +249,7 @@ def _log(message: str, verbose: bool) -> None:
 
 def run_benchmark(quick: bool, verbose: bool = True) -> dict:
     began = time.perf_counter()
-    load_start = _load_average()
+    load_start = _common.load_average()
     data = load_data()
     rounds = 5 if quick else 25
 
@@ -423,7 +372,7 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
         "points": int(data["pressure_drop"].size),
         "machine": machine_info(),
         "load_average_start": load_start,
-        "load_average_end": _load_average(),
+        "load_average_end": _common.load_average(),
         "rounds": rounds,
         "first_jaxprint_fit_s": first_fit_s,
         "scipy_forward_compile_s": scipy_compile_s,
@@ -545,29 +494,6 @@ def _headline(results: dict) -> str:
     return text
 
 
-def update_markdown(path: Path, section: str) -> None:
-    """Replace the text between the markers of ``path`` (append the markers if absent); the rest is kept."""
-    block = f"{START_MARKER}\n{section}{END_MARKER}"
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(START_MARKER) + r".*?" + re.escape(END_MARKER), re.DOTALL)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: block, text, count=1)
-    else:
-        text = text.rstrip() + "\n\n" + block + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="5 rounds instead of 25 (< 30 s)")
@@ -585,9 +511,9 @@ def main(argv=None) -> int:
         output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
         results = run_benchmark(args.quick, verbose=not args.quiet)
         output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_jsonable(results), indent=1) + "\n")
+        output.write_text(json.dumps(_common.jsonable(results), indent=1) + "\n")
     if args.markdown is not None:
-        update_markdown(args.markdown, markdown_section(results))
+        _common.update_markdown(args.markdown, SECTION, markdown_section(results))
     v = results["variants"]
     print(f"fit_capillary: {results['wall_time_s']:.0f} s; results in {output}")
     for name, s in v.items():

@@ -41,14 +41,9 @@ finishes in well under a minute and is meant for a smoke test.
 from __future__ import annotations
 
 import argparse
-import datetime
 import functools
-import hashlib
 import json
 import os
-import platform
-import re
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -57,23 +52,20 @@ import jax
 
 jax.config.update("jax_enable_x64", True)  # the pipe solver needs float64 (scripts, not the library, set it)
 
+import _common  # noqa: E402  (benchmarks/_common.py: this folder is on sys.path)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-import jaxprint  # noqa: E402
 from jaxprint import pipe, rheology  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: the library sources this process imported (hashed at import; the library may change between runs)
-LIBRARY_SOURCE_SHA256 = {
-    Path(m.__file__).name: hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16]
-    for m in (pipe, rheology, sys.modules["jaxprint._numerics"])
-}
+LIBRARY_SOURCE_SHA256 = _common.source_hashes((pipe, rheology, sys.modules["jaxprint._numerics"]))
 DEFAULT_REFERENCE = REPO / "tests" / "oracles" / "pipe_reference.json"
 DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "pipe_accuracy.json"
 DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "pipe_accuracy_quick.json"
-START_MARKER = "<!-- pipe_accuracy:start -->"
-END_MARKER = "<!-- pipe_accuracy:end -->"
+#: the section of docs/benchmarks.md this script regenerates (``jaxprint bench`` finds scripts by it)
+SECTION = "pipe_accuracy"
 
 #: pressure-driven cases (the pub3 case is driven by its reference pressure gradient here)
 PRESSURE_CASES = (
@@ -297,78 +289,14 @@ def summarize(seconds: np.ndarray, per: int = 1, p10: bool = False) -> dict:
 
 
 # ----------------------------------------------------------------------------------------------- machine
+MACHINE_KEYS = (
+    *("cpu_model", "cpu_count", "cpus_available", "platform", "python", "jax", "jaxlib", "numpy", "backend"),
+    *("devices", "x64", "xla_flags", "date", "equinox", "git", "jaxprint_version", "library_source_sha256"),
+)
+
+
 def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        available = len(os.sched_getaffinity(0))
-    except AttributeError:
-        available = os.cpu_count()
-    info = {
-        "cpu_model": cpu,
-        "cpu_count": os.cpu_count(),
-        "cpus_available": available,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": _jaxlib_version(),
-        "numpy": np.__version__,
-        "backend": jax.default_backend(),
-        "devices": [str(d) for d in jax.devices()],
-        "x64": bool(jax.config.jax_enable_x64),
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-    }
-    try:
-        import equinox
-
-        info["equinox"] = equinox.__version__
-    except (ImportError, AttributeError):
-        pass
-    info["git"] = _git_state()
-    info["jaxprint_version"] = getattr(jaxprint, "__version__", "unknown")
-    info["library_source_sha256"] = LIBRARY_SOURCE_SHA256
-    return info
-
-
-def _jaxlib_version() -> str:
-    try:
-        import jaxlib
-
-        return jaxlib.__version__
-    except (ImportError, AttributeError):
-        return "unknown"
-
-
-def _load_average():
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
-
-
-def _git_state():
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True, timeout=10
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=10,
-        ).stdout.strip()
-        return {"commit": commit, "modified_tracked_files": bool(dirty)}
-    except (OSError, subprocess.SubprocessError):
-        return None
+    return _common.machine_info(MACHINE_KEYS, library_source_sha256=LIBRARY_SOURCE_SHA256)
 
 
 # ----------------------------------------------------------------------------------------------- benchmark
@@ -430,7 +358,7 @@ def _log(message: str, verbose: bool):
 
 def run_benchmark(config: dict, reference_path: Path = DEFAULT_REFERENCE, verbose: bool = True) -> dict:
     wall_start = time.perf_counter()
-    load_start = _load_average()
+    load_start = _common.load_average()
     reference = load_reference(reference_path, (*config["pressure_cases"], *config["flow_rate_cases"]))
     settings = [("piecewise", p) for p in config["piecewise_intervals"]]
     settings += [("exact", tuple(s)) for s in config["exact_settings"]]
@@ -630,7 +558,7 @@ def run_benchmark(config: dict, reference_path: Path = DEFAULT_REFERENCE, verbos
         "flow_rate_driven": flow,
     }
     results["machine"]["load_average_start"] = load_start
-    results["machine"]["load_average_end"] = _load_average()
+    results["machine"]["load_average_end"] = _common.load_average()
     results["convergence"] = convergence_order(pressure)
     results["summary"] = summary(results)
     results["wall_time_s"] = time.perf_counter() - wall_start
@@ -1203,36 +1131,6 @@ def markdown_section(results: dict, figure_link: str | None) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
-def update_markdown(path: Path, section: str) -> None:
-    """Replace the text between the markers of ``path`` (create the file or append the markers if absent)."""
-    block = f"{START_MARKER}\n{section}{END_MARKER}"
-    if path.exists():
-        text = path.read_text()
-        pattern = re.compile(re.escape(START_MARKER) + r".*?" + re.escape(END_MARKER), re.DOTALL)
-        if pattern.search(text):
-            text = pattern.sub(lambda _: block, text, count=1)
-        else:
-            text = text.rstrip() + "\n\n" + block + "\n"
-    else:
-        text = (
-            "# Benchmarks\n\nAccuracy and cost of jaxprint's solvers. Each section between "
-            "`<!-- name:start -->` and `<!-- name:end -->` markers is regenerated by the script it names "
-            "(see `benchmarks/README.md`); text outside the markers is kept.\n\n" + block + "\n"
-        )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer cases, settings and repeats (< 60 s)")
@@ -1272,7 +1170,7 @@ def main(argv=None) -> int:
         output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
         results = run_benchmark(benchmark_config(args.quick), args.reference, verbose=not args.quiet)
         output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_jsonable(results), indent=1) + "\n")
+        output.write_text(json.dumps(_common.jsonable(results), indent=1) + "\n")
     figure = args.figure
     if figure is None and args.markdown is not None:
         figure = args.markdown.parent / "figures" / "pipe_accuracy.png"
@@ -1280,7 +1178,7 @@ def main(argv=None) -> int:
         write_figure(results, figure)
     if args.markdown is not None:
         link = os.path.relpath(figure.resolve(), args.markdown.resolve().parent) if figure else None
-        update_markdown(args.markdown, markdown_section(results, link))
+        _common.update_markdown(args.markdown, SECTION, markdown_section(results, link))
 
     s = results["summary"]
     print(f"pipe_accuracy: {results['wall_time_s']:.0f} s of measurement; results in {output}")

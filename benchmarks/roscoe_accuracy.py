@@ -39,13 +39,8 @@ re-renders them without measuring.
 from __future__ import annotations
 
 import argparse
-import datetime
-import hashlib
 import json
 import os
-import platform
-import re
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -56,29 +51,28 @@ jax.config.update(
     "jax_enable_x64", True
 )  # the Roscoe solvers need float64 (scripts, not the library, set it)
 
+import _common  # noqa: E402  (benchmarks/_common.py: this folder is on sys.path)
 import jax.numpy as jnp  # noqa: E402
 import mpmath as mp  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.optimize import brentq  # noqa: E402
 from scipy.special import elliprd  # noqa: E402
 
-import jaxprint  # noqa: E402
 from jaxprint import roscoe  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-LIBRARY_SOURCE_SHA256 = {
-    Path(m.__file__).name: hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16]
-    for m in (
+LIBRARY_SOURCE_SHA256 = _common.source_hashes(
+    (
         roscoe,
         sys.modules["jaxprint._roscoe_shear"],
         sys.modules["jaxprint._jeffery_integrals"],
         sys.modules["jaxprint._roscoe_stress"],
     )
-}
+)
 DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "roscoe_accuracy.json"
 DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "roscoe_accuracy_quick.json"
-START_MARKER = "<!-- roscoe_accuracy:start -->"
-END_MARKER = "<!-- roscoe_accuracy:end -->"
+#: the section of docs/benchmarks.md this script regenerates (``jaxprint bench`` finds scripts by it)
+SECTION = "roscoe_accuracy"
 
 #: reference (w, φ) groups and stretches α1 (states with Ca > 10 or no steady state are skipped)
 GROUPS = ((1.0, 1.0), (0.7, 1.0), (0.5, 1.0), (0.0, 1.0), (1.0, 0.0), (1.0, 3.0), (0.3, 0.5))
@@ -279,7 +273,7 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
         if verbose:
             print(f"[{time.perf_counter() - started:6.1f} s] {message}", file=sys.stderr, flush=True)
 
-    load_start = _load_average()
+    load_start = _common.load_average()
     refs = reference_points()
     log(f"{len(refs)} mpmath reference states")
     ref_ca = np.array([r["capillary_number"] for r in refs])
@@ -407,7 +401,7 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
 
     results["machine"] = machine_info()
     results["machine"]["load_average_start"] = load_start
-    results["machine"]["load_average_end"] = _load_average()
+    results["machine"]["load_average_end"] = _common.load_average()
     results["quick"] = quick
     results["wall_time_s"] = time.perf_counter() - started
     results["command"] = " ".join(["python", *sys.argv])
@@ -417,62 +411,11 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
 # ============================================================================================ machine
 
 
+MACHINE_KEYS = (*_common.MACHINE_KEYS[:11], "git", "jaxprint_version", "library_source_sha256")
+
+
 def machine_info() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        available = len(os.sched_getaffinity(0))
-    except AttributeError:
-        available = os.cpu_count()
-    import jaxlib
-
-    return {
-        "cpu_model": cpu,
-        "cpu_count": os.cpu_count(),
-        "cpus_available": available,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": jaxlib.__version__,
-        "numpy": np.__version__,
-        "backend": jax.default_backend(),
-        "x64": bool(jax.config.jax_enable_x64),
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "git": _git_state(),
-        "jaxprint_version": getattr(jaxprint, "__version__", "unknown"),
-        "library_source_sha256": LIBRARY_SOURCE_SHA256,
-    }
-
-
-def _load_average():
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
-
-
-def _git_state():
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True, timeout=10
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=10,
-        ).stdout.strip()
-        return {"commit": commit, "modified_tracked_files": bool(dirty)}
-    except (OSError, subprocess.SubprocessError):
-        return None
+    return _common.machine_info(MACHINE_KEYS, library_source_sha256=LIBRARY_SOURCE_SHA256)
 
 
 # ============================================================================================ report
@@ -636,22 +579,6 @@ def write_figure(results: dict, path: Path) -> None:
     figure.savefig(path, dpi=130)
 
 
-def update_markdown(path: Path, section: str) -> None:
-    """Replace the text between the markers of ``path`` (create the file or append the markers if absent)."""
-    block = f"{START_MARKER}\n{section}{END_MARKER}"
-    if path.exists():
-        text = path.read_text()
-        pattern = re.compile(re.escape(START_MARKER) + r".*?" + re.escape(END_MARKER), re.DOTALL)
-        text = (
-            pattern.sub(lambda _: block, text, count=1)
-            if pattern.search(text)
-            else text.rstrip() + "\n\n" + block + "\n"
-        )
-    else:
-        text = "# Benchmarks\n\n" + block + "\n"
-    path.write_text(text)
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer settings, repeats and SciPy points")
@@ -680,7 +607,7 @@ def main(argv=None) -> int:
         write_figure(results, figure)
     if args.markdown is not None:
         link = os.path.relpath(figure.resolve(), args.markdown.resolve().parent) if figure else None
-        update_markdown(args.markdown, markdown_section(results, link))
+        _common.update_markdown(args.markdown, SECTION, markdown_section(results, link))
     print(f"roscoe_accuracy: {results['wall_time_s']:.0f} s; results in {output}")
     for r in _rows(results):
         print(

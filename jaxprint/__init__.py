@@ -1,10 +1,15 @@
 """jaxprint: differentiable physics of cells in extrusion bioprinting."""
 
-from . import pipe, printing, rheology, roscoe
+from . import design, hyperelastic, ibm, mesh, pipe, printing, rheology, roscoe, runner
 from .pipe import PipeSolution, solve
 from .rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, Tabulated, make_ink
 
 __all__ = [
+    "design",
+    "hyperelastic",
+    "ibm",
+    "mesh",
+    "runner",
     "pipe",
     "printing",
     "rheology",

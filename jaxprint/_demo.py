@@ -1,11 +1,21 @@
-"""``jaxprint demo``: the main job on the bundled example, with a short Markdown report.
+"""``jaxprint demo`` and ``jaxprint assess``: the main job — ink, needle flow, cells — with a short report.
 
-The example (``examples/alginate_21G.toml``) is the pub1 capillary case: 2.5 % alginate, Cross-3
-(η0 = 6.8 Pa s, γ̇_c = 27.9 1/s, α = 0.78) in a 21G needle (A = 275.5 µm, L = 28 mm) at 100 kPa. If the job
-file's ``[demo.fit]`` table names capillary data (the bundled SYNTHETIC ``alginate_capillary_synthetic.csv``,
-generated with those parameters by ``examples/make_capillary_data.py``), the demo first fits the ink model to
-them (``jaxprint fit capillary``), reports the fitted parameters next to the generating ones, and uses the
-fitted ink for the needle flow and the cells.
+The pipeline (:func:`run_assessment`): optionally fit the ink model to capillary data (``jaxprint fit
+capillary``), solve the flow in the printing needle (``jaxprint pipe``), estimate what it does to the cells —
+residence times, exit elongation and the surviving fraction for a critical shear stress (:mod:`jaxprint.printing`,
+thesis §3.3), and the Roscoe deformation and stress of a hyperelastic cell at every radial position, at the
+largest reachable offset and at the exit (:mod:`jaxprint.roscoe`, pub3 methods i and ii) — and write a report
+folder: ``report.md`` with the figures, ``summary.json`` (needle flow), ``cells.json`` (the cell numbers),
+``fit.json`` (the fit, if any), ``profiles.csv`` and the figures ``profiles.png``, ``cells.png``, ``fit.png``.
+
+``jaxprint demo`` runs it on the bundled example (``examples/alginate_21G.toml``), the pub1 capillary case: 2.5 %
+alginate, Cross-3 (η0 = 6.8 Pa s, γ̇_c = 27.9 1/s, α = 0.78) in a 21G needle (A = 275.5 µm, L = 28 mm) at 100 kPa.
+Its ``[demo.fit]`` table names the bundled SYNTHETIC capillary data (``alginate_capillary_synthetic.csv``,
+generated with those parameters by ``examples/make_capillary_data.py``); the demo fits the ink to them, reports
+the fitted parameters next to the generating ones and uses the fitted ink downstream. The cells are pub3's
+(µ = 1 kPa, R_c = 8 µm, neo-Hookean, viscosity ratio 1) unless ``[demo.cells]`` says otherwise, with the
+thesis's survival threshold from the job file. ``jaxprint assess`` (:mod:`jaxprint._cli_assess`) runs the same
+pipeline on the user's files and options.
 """
 
 from __future__ import annotations
@@ -13,10 +23,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import warnings
 from pathlib import Path
 
 import equinox as eqx
+import numpy as np
 
 from .cli import (
     DEFAULT_POINTS,
@@ -26,6 +38,7 @@ from .cli import (
     PipeJob,
     _Entry,
     _positive,
+    _quantity,
     _read_config,
     _resolve,
     notes,
@@ -34,7 +47,30 @@ from .cli import (
     solve,
     summary_table,
 )
-from .io import write_profiles_csv, write_profiles_plot
+from .io import _agg_figure, write_profiles_csv, write_profiles_plot
+
+#: The cells of the demo when ``[demo.cells]`` gives no mechanics: pub3's (``nozzle_exit.md`` §2).
+DEMO_CELL_MECHANICS = {"shear_modulus": 1000.0, "cell_radius": 8e-6, "w": 1.0, "viscosity_ratio": 1.0}
+DEMO_MECHANICS_SOURCE = "the cells of pub3"
+#: Radial positions of the Roscoe profile, from R_c to A − R_c.
+ROSCOE_POINTS = 41
+#: Rows of the Roscoe table in report.md (every radius is in cells.json).
+REPORT_ROWS = 9
+#: Keys of a cells table ([demo.cells] or the [cells] table of an assessment job).
+CELL_KEYS = (
+    "critical_stress",
+    "spread",
+    "source",
+    "shear_modulus",
+    "mu",
+    "cell_radius",
+    "w",
+    "viscosity_ratio",
+    "max_offset",
+    "branch",
+    "points",
+    "mechanics_source",
+)
 
 
 def _example_file(name: str) -> Path:
@@ -48,35 +84,173 @@ def _example_file(name: str) -> Path:
     )
 
 
-def run_demo(args: argparse.Namespace) -> int:
-    """``jaxprint demo``: solve the bundled example and write summary.json, profiles.csv/.png, report.md."""
-    output = Path(args.output)
+def check_output_folder(output, force: bool) -> Path:
+    """The report folder: it may exist only as a folder, and a non-empty one only with ``force``."""
+    output = Path(output)
     if output.exists() and not output.is_dir():
         raise FileExistsError(f"--output: {output} exists and is not a folder")
-    if output.is_dir() and any(output.iterdir()) and not args.force:
+    if output.is_dir() and any(output.iterdir()) and not force:
         raise FileExistsError(
             f"--output: {output} is not empty; refusing to overwrite its files (use --force, "
             "or choose another folder with --output DIR)"
         )
-    job_file = _example_file(EXAMPLE_JOB)
+    return output
+
+
+# =========================================================================================== inputs
+
+
+@dataclasses.dataclass(frozen=True)
+class CellInputs:
+    """The cells of an assessment (SI units): survival threshold and Roscoe mechanics."""
+
+    critical_stress: float | None = None  # σ_crit [Pa] (thesis (3.25))
+    spread: float | None = None  # standard deviation of σ_crit [Pa] (thesis (3.27))
+    source: str | None = None  # where the threshold comes from
+    shear_modulus: float = DEMO_CELL_MECHANICS["shear_modulus"]  # µ [Pa]
+    cell_radius: float = DEMO_CELL_MECHANICS["cell_radius"]  # R_c [m]
+    w: float = DEMO_CELL_MECHANICS["w"]  # Mooney–Rivlin weight [-]
+    viscosity_ratio: float = DEMO_CELL_MECHANICS["viscosity_ratio"]  # φ [-]
+    max_offset: float | None = None  # largest radial position of the cell centre [m] (default A − R_c)
+    branch: str = "compressive"  # exit elongation branch
+    points: int = ROSCOE_POINTS
+    mechanics_source: str | None = DEMO_MECHANICS_SOURCE
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _bounded(entry: _Entry, low: float, high: float | None) -> float:
+    value = _quantity(entry, "")
+    if not (math.isfinite(value) and value >= low and (high is None or value <= high)):
+        valid = f"[{low:g}, {'inf)' if high is None else f'{high:g}]'}"
+        raise ValueError(f"{entry.label}: {entry.value!r} is outside the valid range {valid}")
+    return value
+
+
+def cell_inputs(
+    table: dict, label: str, defaults: CellInputs | None = None, labels: dict | None = None
+) -> CellInputs:
+    """A cells table (values with units; keys ``CELL_KEYS``) on top of ``defaults``; raises ValueError.
+
+    Messages name a value ``labels[key]`` if given (e.g. the command-line option), else ``"{label} {key}"``.
+    """
+    if not isinstance(table, dict):
+        raise ValueError(f"{label} must be a table")
+    unknown = sorted(set(table) - set(CELL_KEYS))
+    if unknown:
+        raise ValueError(f"{label} has unknown keys {unknown}; valid keys: {', '.join(CELL_KEYS)}")
+    if "mu" in table and "shear_modulus" in table:
+        raise ValueError(f"{label}: give 'shear_modulus' or its alias 'mu', not both")
+    values = dataclasses.asdict(defaults if defaults is not None else CellInputs())
+
+    def entry(key):
+        return _Entry(table[key], (labels or {}).get(key, f"{label} {key}"))
+
+    for key, unit in (("critical_stress", "Pa"), ("spread", "Pa"), ("cell_radius", "m"), ("max_offset", "m")):
+        if key in table:
+            values[key] = _positive(entry(key), unit)
+    for key in ("shear_modulus", "mu"):
+        if key in table:
+            values["shear_modulus"] = _positive(entry(key), "Pa")
+    if "w" in table:
+        values["w"] = _bounded(entry("w"), 0.0, 1.0)
+    if "viscosity_ratio" in table:
+        values["viscosity_ratio"] = _bounded(entry("viscosity_ratio"), 0.0, None)
+    if "branch" in table:
+        if table["branch"] not in ("compressive", "tensile"):
+            raise ValueError(
+                f"{entry('branch').label}: {table['branch']!r} is not 'compressive' or 'tensile'"
+            )
+        values["branch"] = table["branch"]
+    if "points" in table:
+        points = table["points"]
+        if isinstance(points, bool) or not isinstance(points, int) or points < 2:
+            raise ValueError(f"{entry('points').label}: {points!r} is not an integer >= 2")
+        values["points"] = points
+    for key in ("source", "mechanics_source"):
+        if key in table:
+            values[key] = str(table[key])
+    mechanics = {"shear_modulus", "mu", "cell_radius", "w", "viscosity_ratio"}
+    if mechanics & set(table) and "mechanics_source" not in table:
+        values["mechanics_source"] = None  # the user's own values: no citation
+    if values["spread"] is not None and values["critical_stress"] is None:
+        raise ValueError(f"{label}: 'spread' needs 'critical_stress'")
+    return CellInputs(**values)
+
+
+@dataclasses.dataclass(frozen=True)
+class AssessmentInputs:
+    """Everything :func:`run_assessment` needs; built from a job file and/or command-line options."""
+
+    config: dict  # the [ink]/[needle]/[drive]/[solver] entries (name -> _Entry), options merged in
+    cells: CellInputs
+    fit: dict | None = None  # a fit table (FIT_KEYS), or None
+    fit_label: str = "[fit]"
+    fit_base: Path | None = None  # folder of relative paths in the fit table
+    measured_viscosity: _Entry | None = None  # a viscosity table to compare with
+    title: str = "jaxprint assessment"
+    description: str | None = None
+    reference: dict = dataclasses.field(default_factory=dict)  # published values ([demo.reference])
+    origin: str = ""  # "Job file: `x.toml`." for the report
+
+
+def demo_inputs(job_file: Path) -> AssessmentInputs:
+    """The demo's inputs from its job file: [ink]… tables, [demo], [demo.fit], [demo.cells], [demo.reference]."""
     config, demo = _read_config(job_file)
+    measured = None
+    if "measured_viscosity" in demo:
+        measured = _Entry(
+            demo["measured_viscosity"], f"{job_file.name}: [demo] measured_viscosity", job_file.parent
+        )
+    return AssessmentInputs(
+        config=config,
+        cells=cell_inputs(demo.get("cells", {}), f"{job_file.name}: [demo.cells]"),
+        fit=demo.get("fit"),
+        fit_label=f"{job_file.name}: [demo.fit]",
+        fit_base=job_file.parent,
+        measured_viscosity=measured,
+        title=demo.get("title", "jaxprint demo"),
+        description=demo.get("description"),
+        reference=demo.get("reference", {}),
+        origin=f"Job file: `{job_file.name}`.",
+    )
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """``jaxprint demo``: the bundled example through :func:`run_assessment`."""
+    output = check_output_folder(args.output, args.force)
+    return run_assessment(demo_inputs(_example_file(EXAMPLE_JOB)), output)
+
+
+# =========================================================================================== the pipeline
+
+
+def run_assessment(inputs: AssessmentInputs, output: Path) -> int:
+    """Fit (optional), needle flow, cells; write the report folder ``output`` and print a summary."""
+    config = dict(inputs.config)
+    if inputs.fit is not None and not any(key in config for key in ("model", "viscosity_csv")):
+        # the fitted ink replaces this stand-in (which only lets the needle and drive be checked first)
+        config["model"] = _Entry("newtonian", "[fit]")
+        config["eta"] = _Entry(1.0, "[fit]")
     job = _resolve(config)
-    fitted = _fit_ink(demo["fit"], job_file) if "fit" in demo else None
+    _check_cells(inputs.cells, job)
+    fitted = _fit_ink(inputs.fit, inputs.fit_label, inputs.fit_base) if inputs.fit is not None else None
     if fitted is not None:
         job = _with_fitted_ink(job, fitted)
     solution = solve(job)
     columns = profiles(solution)
 
     comparison = None
-    if "measured_viscosity" in demo:
-        measured = {
-            **config,
-            "viscosity_csv": _Entry(demo["measured_viscosity"], f"{job_file.name}: [demo]", job_file.parent),
-        }
+    if inputs.measured_viscosity is not None:
+        measured = {**inputs.config, "viscosity_csv": inputs.measured_viscosity}
         for key in ("model", *INK_PARAMETERS):
             measured.pop(key, None)
         measured_job = _resolve(measured)
         comparison = (measured_job, solve(measured_job))
+
+    estimates = _cell_rows(solution, job, inputs.cells)
+    roscoe_results = _roscoe_results(solution, inputs.cells)
 
     output.mkdir(parents=True, exist_ok=True)
     summary = solution_dict(solution, job)
@@ -86,14 +260,21 @@ def run_demo(args: argparse.Namespace) -> int:
     if fitted is not None:
         (output / "fit.json").write_text(json.dumps(_fit_json(fitted), indent=2) + "\n", encoding="utf-8")
         _write_fit_figure(output / "fit.png", fitted)
-    report = _report(job, solution, demo, comparison, job_file, fitted)
+    cells = _cells_json(inputs.cells, estimates, roscoe_results)
+    (output / "cells.json").write_text(json.dumps(cells, indent=2) + "\n", encoding="utf-8")
+    _write_cells_figure(output / "cells.png", roscoe_results, inputs.cells, float(solution.radius))
+    report = _report(inputs, job, solution, comparison, fitted, estimates, roscoe_results)
     (output / "report.md").write_text(report, encoding="utf-8")
 
     if fitted is not None:
         print(_fit_text(fitted) + "\n")
     print(summary_table(solution, job))
+    print("\n" + "\n".join(_cells_text(estimates, roscoe_results, inputs.cells)))
     extra = "fit.json, fit.png, " if fitted is not None else ""
-    print(f"\nwrote {output / 'summary.json'}, profiles.csv, profiles.png, {extra}and report.md")
+    print(
+        f"\nwrote {output / 'report.md'}, summary.json, cells.json, profiles.csv, profiles.png, cells.png"
+        + (f", {extra.rstrip(', ')}" if extra else "")
+    )
     return 0
 
 
@@ -108,27 +289,39 @@ class _FittedInk:
     label: str  # "alginate_21G.toml: [demo.fit]"
 
 
-def _fit_ink(spec: dict, job_file: Path) -> _FittedInk:
-    """Fit the ``[demo.fit]`` table's capillary data (keys: data, model, residuals, radius/diameter/gauge,
-    length, density, and a [demo.fit.generating] table of the values that made synthetic data)."""
-    from ._cli_fit import load_capillary, run_fit
+#: Keys of a fit table ([demo.fit] or the [fit] table of an assessment job).
+FIT_KEYS = ("data", "model", "residuals", "radius", "diameter", "gauge", "length", "density", "generating")
 
-    label = f"{job_file.name}: [demo.fit]"
+
+def _fit_ink(spec: dict, label: str, base: Path | None = None) -> _FittedInk:
+    """Fit a fit table's capillary data (keys: data, model, residuals, radius/diameter/gauge, length, density,
+    and a ``generating`` table of the values that made synthetic data). ``label`` names the table in messages,
+    relative paths are relative to ``base``."""
+    from ._cli_fit import MODEL_CHOICES, load_capillary, run_fit
+
     if not isinstance(spec, dict) or "data" not in spec:
         raise ValueError(f"{label} needs a 'data' key naming a capillary CSV file")
+    unknown = sorted(set(spec) - set(FIT_KEYS))
+    if unknown:
+        raise ValueError(f"{label} has unknown keys {unknown}; valid keys: {', '.join(FIT_KEYS)}")
     path = Path(str(spec["data"]))
-    if not path.is_absolute():
-        path = job_file.parent / path
+    if base is not None and not path.is_absolute():
+        path = base / path
     needle = {
-        key: _Entry(spec[key], f"{label} {key}")
+        key: spec[key] if isinstance(spec[key], _Entry) else _Entry(spec[key], f"{label} {key}")
         for key in ("radius", "diameter", "gauge", "length", "density")
         if key in spec
     }
     data = load_capillary(path, **needle)
     model = str(spec.get("model", "cross"))
+    if model not in MODEL_CHOICES:
+        raise ValueError(f"{label} model: unknown model {model!r}; valid: {', '.join(MODEL_CHOICES)}")
+    residuals = str(spec.get("residuals", "log"))
+    if residuals not in ("log", "absolute"):
+        raise ValueError(f"{label} residuals: {residuals!r} is not 'log' or 'absolute'")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        fit = run_fit(data, model, residuals=str(spec.get("residuals", "log")))
+        fit = run_fit(data, model, residuals=residuals)
     generating = {}
     for key, value in spec.get("generating", {}).items():
         if key not in INK_PARAMETERS:
@@ -262,22 +455,23 @@ def _relative(value: float, reference: float) -> str:
     return f"{(value / reference - 1.0) * 100:+.2f} %"
 
 
-def _report(job: PipeJob, solution, demo: dict, comparison, job_file: Path, fitted=None) -> str:
-    """The demo's Markdown report."""
-    title = demo.get("title", "jaxprint demo")
-    lines = [f"# {title}", ""]
-    if "description" in demo:
-        lines += [str(demo["description"]).strip(), ""]
-    lines += [f"Job file: `{job_file.name}`. {job.description}.", ""]
+def _report(
+    inputs: AssessmentInputs, job: PipeJob, solution, comparison, fitted, estimates, roscoe_results
+) -> str:
+    """The Markdown report."""
+    lines = [f"# {inputs.title}", ""]
+    if inputs.description:
+        lines += [str(inputs.description).strip(), ""]
+    lines += [f"{inputs.origin} {job.description}.".strip(), ""]
     if fitted is not None:
         lines += _fit_report_lines(fitted)
+    reference = inputs.reference
     lines += [
         "## Needle flow",
         "",
-        "| quantity | value | unit |" + (" reference |" if "reference" in demo else ""),
-        "|---|---|---|" + ("---|" if "reference" in demo else ""),
+        "| quantity | value | unit |" + (" reference |" if reference else ""),
+        "|---|---|---|" + ("---|" if reference else ""),
     ]
-    reference = demo.get("reference", {})
     for name, unit in SOLUTION_FIELDS:
         value = float(getattr(solution, name))
         row = f"| {name} | {value:.6g} | {unit} |"
@@ -287,9 +481,9 @@ def _report(job: PipeJob, solution, demo: dict, comparison, job_file: Path, fitt
         lines.append(row)
     if reference.get("source"):
         lines += ["", f"Reference: {reference['source']}."]
-        if fitted is not None:
+        if fitted is not None and fitted.generating:
             lines[-1] += (
-                " The reference used pub1's parameters; this ink is the fit to the synthetic data, whose "
+                " The reference used the published parameters; this ink is the fit to the synthetic data, whose "
                 "parameters differ from those within their uncertainty (see above)."
             )
     q = float(solution.flow_rate)
@@ -297,6 +491,7 @@ def _report(job: PipeJob, solution, demo: dict, comparison, job_file: Path, fitt
         "",
         f"Flow rate {q * 1e9 * 60:.4g} uL/min (about {q * 1e6 * 60 * 1e3:.4g} mg/min at 1000 kg/m^3).",
     ]
+    lines += [f"\nNote: {note}." for note in notes(solution, job)]
 
     if comparison is not None:
         measured_job, measured = comparison
@@ -315,14 +510,19 @@ def _report(job: PipeJob, solution, demo: dict, comparison, job_file: Path, fitt
         for note in notes(measured, measured_job):
             lines += ["", f"Note: {note}."]
 
-    lines += ["", "## Cells", ""] + _cell_lines(solution, job, demo.get("cells", {}))
+    lines += ["", "## Cells", ""] + _cell_lines(solution, job, inputs.cells, estimates)
+    lines += ["", "## Cell deformation and stress (Roscoe theory)", ""]
+    lines += _roscoe_report_lines(roscoe_results, inputs.cells)
     lines += [
         "",
         "## Files",
         "",
-        "- `summary.json`: the solution fields and inputs (SI units)",
+        "- `summary.json`: the needle-flow solution fields and inputs (SI units)",
+        "- `cells.json`: residence times, exit elongation, survival, and the Roscoe states at every radius, at "
+        "the largest offset and at the exit (SI units)",
         f"- `profiles.csv`: velocity, shear rate, viscosity and shear stress on {DEFAULT_POINTS} radii",
         "- `profiles.png`: the same profiles plotted",
+        "- `cells.png`: cell deformation and stress against the radial position",
     ]
     if fitted is not None:
         lines += [
@@ -333,7 +533,9 @@ def _report(job: PipeJob, solution, demo: dict, comparison, job_file: Path, fitt
     return "\n".join(lines)
 
 
-#: The ``jaxprint.printing`` functions the demo report uses (it skips the section if any is missing).
+# =========================================================================================== cells: printing
+
+#: The ``jaxprint.printing`` functions the report uses (it skips the section if any is missing).
 CELL_FUNCTIONS = (
     "mean_residence_time",
     "minimum_residence_time",
@@ -345,31 +547,59 @@ CELL_FUNCTIONS = (
 )
 
 
-def _cell_lines(solution, job: PipeJob, cells: dict) -> list[str]:
-    """Residence time, exit elongation and survival from ``jaxprint.printing``, where it provides them.
+def _check_cells(cells: CellInputs, job: PipeJob) -> None:
+    """The cell must fit in the needle (Roscoe's local-shear picture needs R_c < A/2)."""
+    radius = job.radius
+    if not cells.cell_radius < 0.5 * radius:
+        raise ValueError(
+            f"cell_radius: {cells.cell_radius * 1e6:g} um must be below half the needle radius "
+            f"({radius * 5e5:g} um) for the Roscoe estimates"
+        )
+    if cells.max_offset is not None and cells.max_offset > radius:
+        raise ValueError(
+            f"max_offset: {cells.max_offset * 1e6:g} um lies outside the needle (radius {radius * 1e6:g} um)"
+        )
 
-    ``cells`` is the job file's ``[demo.cells]`` table: ``critical_stress`` and ``spread`` (Pa, with units).
-    """
-    critical = spread = None
-    if "critical_stress" in cells:
-        critical = _positive(_Entry(cells["critical_stress"], "[demo.cells] critical_stress"), "Pa")
-    if "spread" in cells:
-        spread = _positive(_Entry(cells["spread"], "[demo.cells] spread"), "Pa")
+
+def _array(value):
+    """A number as a float64 array (so that new values do not recompile the jitted estimates), or None."""
+    return None if value is None else np.asarray(value, dtype=np.float64)
+
+
+def _cell_rows(solution, job: PipeJob, cells: CellInputs):
+    """(key, label, value, unit, source) rows from ``jaxprint.printing``, or a message if it lacks them."""
     try:
         from . import printing
 
         functions = {name: getattr(printing, name) for name in CELL_FUNCTIONS}
-        rows = _cell_estimates(functions, solution, job.length, critical, spread)
+        return _cell_estimates(
+            functions, solution, *(_array(v) for v in (job.length, cells.critical_stress, cells.spread))
+        )
     except (ImportError, AttributeError, TypeError) as error:  # printing.py missing, older or changed
-        return [f"Cell-level estimates are not available from this version of jaxprint.printing ({error})."]
+        return f"Cell-level estimates are not available from this version of jaxprint.printing ({error})."
+
+
+def _cell_lines(solution, job: PipeJob, cells, estimates=None) -> list[str]:
+    """Residence time, exit elongation and survival from ``jaxprint.printing``, where it provides them.
+
+    ``cells`` is a :class:`CellInputs` or a ``[demo.cells]``-style table (``critical_stress``, ``spread`` with
+    units).
+    """
+    if isinstance(cells, dict):
+        cells = cell_inputs(cells, "[demo.cells]")
+    rows = _cell_rows(solution, job, cells) if estimates is None else estimates
+    if isinstance(rows, str):
+        return [rows]
     lines = ["| quantity | value | unit | source |", "|---|---|---|---|"]
-    lines += [f"| {label} | {float(value):.4g} | {unit} | {source} |" for label, value, unit, source in rows]
-    if critical is not None:
-        spread_text = f" with a standard deviation of {spread:g} Pa" if spread is not None else ""
-        source = f" ({cells['source']})" if "source" in cells else ""
+    lines += [
+        f"| {label} | {float(value):.4g} | {unit} | {source} |" for _, label, value, unit, source in rows
+    ]
+    if cells.critical_stress is not None:
+        spread_text = f" with a standard deviation of {cells.spread:g} Pa" if cells.spread is not None else ""
+        source = f" ({cells.source})" if cells.source else ""
         lines += [
             "",
-            f"Survival of uniformly distributed cells for a critical shear stress of {critical:g} Pa"
+            f"Survival of uniformly distributed cells for a critical shear stress of {cells.critical_stress:g} Pa"
             f"{spread_text}{source}.",
         ]
     return lines
@@ -381,8 +611,15 @@ def _cell_estimates(functions, solution, length, critical_stress, spread):
     rows = []
     if length is not None:
         rows += [
-            ("mean residence time L/u_avg", f["mean_residence_time"](solution, length), "s", "thesis (3.20)"),
             (
+                "mean_residence_time",
+                "mean residence time L/u_avg",
+                f["mean_residence_time"](solution, length),
+                "s",
+                "thesis (3.20)",
+            ),
+            (
+                "minimum_residence_time",
                 "shortest residence time L/u_max",
                 f["minimum_residence_time"](solution, length),
                 "s",
@@ -390,13 +627,32 @@ def _cell_estimates(functions, solution, length, critical_stress, spread):
             ),
         ]
     rows += [
-        ("exit elongation rate", f["exit_elongation_rate"](solution), "1/s", "thesis (5.15)"),
-        ("exit elongational stress", f["exit_elongational_stress"](solution), "Pa", "pub3 eq. (17)"),
+        (
+            "exit_elongation_rate",
+            "exit elongation rate",
+            f["exit_elongation_rate"](solution),
+            "1/s",
+            "thesis (5.15)",
+        ),
+        (
+            "exit_elongational_stress",
+            "exit elongational stress",
+            f["exit_elongational_stress"](solution),
+            "Pa",
+            "pub3 eq. (17)",
+        ),
     ]
     if critical_stress is not None:
         rows += [
-            ("critical radius", f["critical_radius"](solution, critical_stress), "m", "thesis (3.25)"),
             (
+                "critical_radius",
+                "critical radius",
+                f["critical_radius"](solution, critical_stress),
+                "m",
+                "thesis (3.25)",
+            ),
+            (
+                "survival_sharp",
                 "surviving fraction, sharp threshold",
                 f["survival_sharp"](solution, critical_stress),
                 "-",
@@ -406,6 +662,7 @@ def _cell_estimates(functions, solution, length, critical_stress, spread):
         if spread is not None:
             rows.append(
                 (
+                    "survival_gaussian",
                     "surviving fraction, Gaussian threshold",
                     f["survival_gaussian"](solution, critical_stress, spread),
                     "-",
@@ -413,3 +670,201 @@ def _cell_estimates(functions, solution, length, critical_stress, spread):
                 )
             )
     return rows
+
+
+# =========================================================================================== cells: Roscoe
+
+
+@dataclasses.dataclass(frozen=True)
+class _RoscoeResults:
+    profile: object  # roscoe.NozzleShearProfile at ``cells.points`` radii from R_c to A − R_c
+    peak: object  # roscoe.NozzleShearProfile at the largest offset (pub3 method i)
+    exit: object  # roscoe.NozzleExitEstimate (pub3 method ii)
+
+
+def _roscoe_results(solution, cells: CellInputs) -> _RoscoeResults:
+    radius = float(solution.radius)
+    r = np.linspace(cells.cell_radius, radius - cells.cell_radius, cells.points)
+    numbers = (cells.shear_modulus, cells.cell_radius, cells.w, cells.viscosity_ratio, cells.max_offset)
+    profile, peak, exit_ = _roscoe_compiled(solution, r, *(_array(v) for v in numbers), cells.branch)
+    return _RoscoeResults(profile, peak, exit_)
+
+
+@eqx.filter_jit  # one compiled program for the profile, the maximum and the exit (no per-call dispatch)
+def _roscoe_compiled(solution, r, shear_modulus, cell_radius, w, viscosity_ratio, max_offset, branch):
+    from . import roscoe
+
+    profile = roscoe.nozzle_shear_profile(
+        solution, r, shear_modulus, w, viscosity_ratio, cell_radius=cell_radius, throw=False
+    )
+    peak = roscoe.maximum_cell_stress(
+        solution, cell_radius, shear_modulus, w, viscosity_ratio, max_offset=max_offset, throw=False
+    )
+    exit_ = roscoe.exit_elongation(solution, shear_modulus, w, branch=branch, throw=False)
+    return profile, peak, exit_
+
+
+def _describe_mechanics(cells: CellInputs, source: bool = True) -> str:
+    law = "neo-Hookean" if cells.w == 1 else f"Mooney–Rivlin (w = {cells.w:g})"
+    text = (
+        f"A {law} cell of shear modulus µ = {cells.shear_modulus:g} Pa and radius R_c = "
+        f"{cells.cell_radius * 1e6:g} µm, viscosity ratio {cells.viscosity_ratio:g}"
+    )
+    return text + (f" ({cells.mechanics_source})" if source and cells.mechanics_source else "")
+
+
+def _roscoe_dicts(results: _RoscoeResults, cells: CellInputs) -> dict:
+    from ._cli_roscoe import _exit_dict, _profile_extra, _state_dicts
+
+    rows = _state_dicts(results.profile.state, _profile_extra(results.profile))
+    for row in rows:
+        row["valid"] = bool(row["valid"])
+    peak = _state_dicts(results.peak.state, _profile_extra(results.peak))[0]
+    peak["valid"] = bool(peak["valid"])
+    return {
+        "profile": rows,
+        "maximum_cell_stress": peak,
+        "exit_elongation": _exit_dict(results.exit, cells.branch),
+    }
+
+
+def _number(value):
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _cells_json(cells: CellInputs, estimates, results: _RoscoeResults) -> dict:
+    out = {"inputs": cells.as_dict()}
+    if isinstance(estimates, str):
+        out["estimates"] = None
+        out["estimates_note"] = estimates
+    else:
+        out["estimates"] = {
+            key: {"value": _number(value), "unit": unit, "label": label, "source": source}
+            for key, label, value, unit, source in estimates
+        }
+    out["roscoe"] = _roscoe_dicts(results, cells)
+    return out
+
+
+def _roscoe_report_lines(results: _RoscoeResults, cells: CellInputs) -> list[str]:
+    profile, peak, exit_ = results.profile, results.peak, results.exit
+    lines = [
+        f"{_describe_mechanics(cells)}, in the local shear flow of the needle: at its centre's radial position r "
+        "the cell sees simple shear with the fluid stress σ_f(r) = −G r/2, so Ca(r) = σ_f(r)/µ (pub3 method i, "
+        "`jaxprint roscoe`); D is the Taylor deformation, θ the inclination of the long axis from the flow "
+        "direction, σ_vM the von Mises cell stress.",
+        "",
+        "| r [µm] | σ_f [Pa] | Ca | D | θ [deg] | σ_vM [Pa] |",
+        "|---|---|---|---|---|---|",
+    ]
+    n = int(np.asarray(profile.radial_position).size)
+    shown = sorted({int(round(k)) for k in np.linspace(0, n - 1, min(REPORT_ROWS, n))})
+    state = profile.state
+    for i in shown:
+        r = float(profile.radial_position[i]) * 1e6
+        if bool(state.converged[i]):
+            lines.append(
+                f"| {r:.4g} | {float(profile.fluid_stress[i]):.4g} | {float(state.capillary_number[i]):.4g} | "
+                f"{float(state.taylor_deformation[i]):.4f} | {float(state.inclination_degrees[i]):.2f} | "
+                f"{float(profile.von_mises_stress[i]):.4g} |"
+            )
+        else:
+            lines.append(
+                f"| {r:.4g} | {float(profile.fluid_stress[i]):.4g} | {float(state.capillary_number[i]):.4g} | "
+                "no steady state | | |"
+            )
+    s = peak.state
+    where = float(peak.radial_position) * 1e6
+    if bool(s.converged):
+        lines += [
+            "",
+            f"**Maximum cell stress during printing** (cell centre at r = {where:.4g} µm, the largest offset "
+            f"{'A − R_c' if cells.max_offset is None else 'given'}): σ_vM = {float(peak.von_mises_stress):.4g} Pa, "
+            f"D = {float(s.taylor_deformation):.4f}, θ = {float(s.inclination_degrees):.2f}°, "
+            f"α1/α2/α3 = {float(s.stretches[0]):.4f}/{float(s.stretches[1]):.4f}/{float(s.stretches[2]):.4f}, "
+            f"Ca = {float(s.capillary_number):.4g}.",
+        ]
+    else:
+        lines += ["", f"**Maximum cell stress during printing**: no steady state at r = {where:.4g} µm."]
+    e = exit_.state
+    text = (
+        f"**At the nozzle exit** (centred cells, pub3 method ii, eqs (16)–(18), {cells.branch} branch): "
+        f"elongation rate {float(exit_.elongation_rate):.4g} 1/s, elongational stress "
+        f"{float(exit_.elongational_stress):.4g} Pa"
+    )
+    if bool(e.converged):
+        text += (
+            f"; axial stretch α1 = {float(e.stretches[0]):.4f}, radial α2 = α3 = {float(e.stretches[1]):.4f}, "
+            f"cell stress σ_vM = {float(exit_.von_mises_stress):.4g} Pa."
+        )
+    else:
+        text += (
+            f"; no steady state: σ_elong/µ = {float(e.stress_ratio):.4g} exceeds the existence limit "
+            f"{float(e.limit):.4g} (the stationary theory predicts unbounded strain)."
+        )
+    lines += ["", text]
+    lines += [
+        "",
+        "![Taylor deformation, inclination and von Mises cell stress against the radial position](cells.png)",
+        "",
+        f"All {n} radial positions are in `cells.json`. The local-shear picture holds for R_c <= r <= A − R_c; "
+        "cells on the axis are better described by the exit estimate.",
+    ]
+    return lines
+
+
+def _cells_text(estimates, results: _RoscoeResults, cells: CellInputs) -> list[str]:
+    """The cell summary printed by the commands."""
+    lines = []
+    if not isinstance(estimates, str):
+        for key, label, value, unit, _ in estimates:
+            if key.startswith("survival") or key == "mean_residence_time":
+                lines.append(f"{label}: {float(value):.4g} {unit}".rstrip(" -"))
+    peak, exit_ = results.peak, results.exit
+    if bool(peak.state.converged):
+        lines.append(
+            f"maximum cell stress (Roscoe, r = {float(peak.radial_position) * 1e6:.4g} um): "
+            f"{float(peak.von_mises_stress):.4g} Pa, D = {float(peak.state.taylor_deformation):.4f}"
+        )
+    if bool(exit_.state.converged):
+        lines.append(f"cell stress at the exit (centred cell): {float(exit_.von_mises_stress):.4g} Pa")
+    return lines
+
+
+def _write_cells_figure(path: Path, results: _RoscoeResults, cells: CellInputs, radius: float) -> None:
+    profile, peak, exit_ = results.profile, results.peak, results.exit
+    state = profile.state
+    ok = np.asarray(state.converged)
+    r = np.asarray(profile.radial_position) * 1e6
+    figure = _agg_figure(figsize=(9.5, 3.9), layout="constrained")
+    left, right = figure.subplots(1, 2, sharex=True)
+    left.plot(r[ok], np.asarray(state.taylor_deformation)[ok], color="C0", label="Taylor deformation D")
+    left.set_ylabel("D [-]")
+    twin = left.twinx()
+    twin.plot(r[ok], np.asarray(state.inclination_degrees)[ok], color="C1", ls="--", label="inclination θ")
+    twin.set_ylabel("θ [deg]")
+    handles = left.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
+    left.legend(handles=handles, fontsize=8, loc="center left")
+    right.plot(r[ok], np.asarray(profile.von_mises_stress)[ok], color="k", label="cell stress σ_vM")
+    right.plot(r, np.asarray(profile.fluid_stress), color="C2", ls=":", label="fluid stress σ_f")
+    if bool(peak.state.converged):
+        right.plot(
+            [float(peak.radial_position) * 1e6],
+            [float(peak.von_mises_stress)],
+            "o",
+            color="C3",
+            label="maximum during printing",
+        )
+    if bool(exit_.state.converged):
+        right.axhline(float(exit_.von_mises_stress), color="C4", ls="--", lw=1, label="exit, centred cell")
+    right.set_ylabel("stress [Pa]")
+    right.legend(fontsize=8)
+    for ax in (left, right):
+        ax.set_xlabel("radial position of the cell centre r [µm]")
+        ax.set_xlim(0.0, radius * 1e6)
+        ax.grid(True, alpha=0.3)
+    figure.suptitle(
+        f"Roscoe theory in the needle's local shear flow: {_describe_mechanics(cells, False)}", fontsize=9
+    )
+    figure.savefig(path, dpi=120)

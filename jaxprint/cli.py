@@ -208,6 +208,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_fit_parser(commands)
     add_roscoe_parser(commands)
+
+    from ._cli_assess import add_parser as add_assess_parser  # `jaxprint assess`: the demo on your data
+    from ._cli_bench import add_parser as add_bench_parser  # `jaxprint bench`: rerun the benchmarks
+
+    add_assess_parser(commands)
+    add_bench_parser(commands)
+    from ._cli_simulate import add_parser as add_simulate_parser  # `jaxprint simulate SCENE.toml`
+
+    add_simulate_parser(commands)
     return parser
 
 

@@ -298,7 +298,16 @@ def test_help_and_version(capsys):
 def test_demo_writes_its_files_and_refuses_to_overwrite(capsys, tmp_path):
     output = tmp_path / "demo"
     assert main(["demo", "--output", str(output)]) == 0
-    names = {"summary.json", "profiles.csv", "profiles.png", "report.md", "fit.json", "fit.png"}
+    names = {
+        "summary.json",
+        "profiles.csv",
+        "profiles.png",
+        "report.md",
+        "fit.json",
+        "fit.png",
+        "cells.json",
+        "cells.png",
+    }
     assert {p.name for p in output.iterdir()} == names
     summary = json.loads((output / "summary.json").read_text())
     assert set(summary) == {*FIELDS, "inputs"}
