@@ -1,6 +1,6 @@
 """jaxprint: differentiable physics of cells in extrusion bioprinting."""
 
-from . import design, hyperelastic, ibm, mesh, pipe, printing, rheology, roscoe, runner
+from . import design, hyperelastic, ibm, lbm, mesh, pipe, printing, rheology, roscoe, runner, scene
 from .pipe import PipeSolution, solve
 from .rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, Tabulated, make_ink
 
@@ -8,6 +8,8 @@ __all__ = [
     "design",
     "hyperelastic",
     "ibm",
+    "lbm",
+    "scene",
     "mesh",
     "runner",
     "pipe",
