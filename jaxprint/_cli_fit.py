@@ -75,7 +75,7 @@ def add_fit_parser(commands) -> None:
         "fit",
         allow_abbrev=False,
         help="fit ink parameters to measurements",
-        description="Fit material parameters to measurements, with uncertainties. Experiments: capillary.",
+        description="Fit material parameters to measurements, with uncertainties. Experiments: capillary (pressure–flow data on the printer), afm (force–deformation curves).",
     )
     experiments = fit.add_subparsers(dest="experiment", metavar="EXPERIMENT", parser_class=type(fit))
     experiments.required = True
@@ -147,6 +147,9 @@ def add_fit_parser(commands) -> None:
     )
     output.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     cap.set_defaults(handler=_run_capillary)
+    from ._cli_afm import add_fit_afm_parser  # `jaxprint fit afm`
+
+    add_fit_afm_parser(experiments)
 
 
 # =========================================================================================== data

@@ -208,7 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_fit_parser(commands)
     add_roscoe_parser(commands)
+    from ._cli_afm import add_parser as add_afm_parser  # `jaxprint afm simulate|master-curves`
 
+    add_afm_parser(commands)
     from ._cli_assess import add_parser as add_assess_parser  # `jaxprint assess`: the demo on your data
     from ._cli_bench import add_parser as add_bench_parser  # `jaxprint bench`: rerun the benchmarks
 

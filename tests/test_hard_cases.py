@@ -4,8 +4,8 @@ One class per layer, each running that layer's extreme inputs through the public
 calls: the values must be finite (or flagged by a status, never a silent NaN), the gradients finite, and the
 qualitative behaviour right (monotone, bounded, the right limit). The accuracy oracles live in the layer's own
 test file (test_rheology.py, test_pipe.py, test_printing.py, test_roscoe.py, test_fit_*.py); this module only
-checks that nothing breaks at the edges. Layers still to come (the hyperelastic cell and AFM, lattice
-Boltzmann) append a class ``TestHyperelastic``, ``TestLatticeBoltzmann`` with the same pattern.
+checks that nothing breaks at the edges. ``TestHyperelastic`` (cell model and AFM) and ``TestLatticeBoltzmann``
+cover the cell and flow layers; the coupled scenes' stops (wall contact, blow-up) are in test_scene.py.
 """
 
 import jax
@@ -227,3 +227,86 @@ class TestFits:
         text = " ".join(fit.warnings)
         assert "power-law region" in text, fit.warnings
         assert np.isfinite(fit.params["alpha"]) and np.isfinite(fit.stderr["alpha"])
+
+
+# ====================================================================================== hyperelastic / AFM
+
+
+class TestHyperelastic:
+    """Near-incompressibility, large stretch and collapsed elements (accuracy: test_hyperelastic.py)."""
+
+    def test_near_incompressible_large_stretch_is_finite_with_finite_gradients(self):
+        from jaxprint import hyperelastic, mesh
+
+        geometry = mesh.reference_geometry(mesh.default_sphere(0.3))
+        stretch = jnp.diag(jnp.array([3.0, 3.0**-0.5, 3.0**-0.5]))
+        y = geometry.points @ stretch.T
+        for w in (0.0, 1.0):
+            material = hyperelastic.MooneyRivlin(E=1.0, nu=0.499, w=w)
+            energy = hyperelastic.total_energy(y, geometry, material)
+            forces = hyperelastic.forces(y, geometry, material)
+            hvp = jax.jvp(
+                lambda p, m=material: hyperelastic.forces(p, geometry, m), (y,), (jnp.ones_like(y),)
+            )[1]
+            assert _finite(energy, forces, hvp, hyperelastic.cell_stress(y, geometry, material))
+            assert float(energy) > 0
+
+    def test_collapsed_element_is_reported_not_nan(self):
+        from jaxprint import hyperelastic, mesh
+
+        geometry = mesh.reference_geometry(mesh.default_sphere(0.3))
+        t = np.asarray(geometry.tetrahedra[0])
+        y = np.array(geometry.points)
+        y[t[3]] = y[t[:3]].mean(axis=0)  # vertex 4 into the plane of the other three: J = 0
+        material = hyperelastic.MooneyRivlin(E=1.0, nu=0.48, w=0.5)
+        assert not np.isfinite(float(hyperelastic.total_energy(jnp.asarray(y), geometry, material)))
+        assert _finite(hyperelastic.forces(jnp.asarray(y), geometry, material))
+        state = hyperelastic.check_mesh_state(jnp.asarray(y), geometry)
+        assert int(state.n_inverted) >= 1 and bool(state.inverted[0])
+
+    def test_compression_to_75_percent_at_nu_0499(self):
+        from jaxprint import afm, hyperelastic, mesh
+
+        curve = afm.compress(
+            mesh.default_sphere(0.3), hyperelastic.MooneyRivlin(E=1.0, nu=0.499, w=0.5), [0.3, 0.75]
+        )
+        force = np.asarray(curve.force)
+        assert _finite(force, curve.cell_stress) and np.all(np.asarray(curve.converged))
+        assert force[1] > force[0] > 0
+
+
+# ==================================================================================== lattice Boltzmann
+
+
+class TestLatticeBoltzmann:
+    """τ → ½, extreme shear thinning in float32, and blow-ups that stop with a location (accuracy:
+    test_lbm_validation.py)."""
+
+    def test_relaxation_time_near_one_half_and_extreme_thinning_stay_finite(self):
+        from jaxprint import lbm
+
+        geometry = lbm.channel(12, 16, normal=1, dim=2)
+        newtonian = lbm.LBMConfig(geometry=geometry, lattice="D2Q9", collision="mrt", body_force=True)
+        params = lbm.LBMParams(relaxation_time=0.5001, body_force=np.array([1e-6, 0.0]))
+        f, diag = lbm.run(newtonian, lbm.initial_state(newtonian), params, 400)
+        assert _finite(f) and float(diag.max_speed) < 0.1
+        thinning = lbm.LBMConfig(
+            geometry=geometry, lattice="D2Q9", collision="trt", newtonian=False, body_force=True
+        )
+        ink = rheology.Cross(eta0=1.0, K=1e4, alpha=0.95)  # η falls by orders of magnitude across the channel
+        params = lbm.LBMParams(ink=ink, body_force=np.array([1e-5, 0.0]))
+        f, diag = lbm.run(thinning, lbm.initial_state(thinning), params, 400)
+        assert f.dtype == jnp.float32 and _finite(f)
+        assert float(diag.min_relaxation_time) >= 0.51 - 1e-6  # the τ floor holds
+
+    def test_blow_up_stops_with_step_and_node(self, tmp_path):
+        from jaxprint import lbm
+
+        geometry = lbm.channel(8, 8, normal=1, dim=2)
+        config = lbm.LBMConfig(geometry=geometry, lattice="D2Q9", body_force=True)
+        params = lbm.LBMParams(relaxation_time=0.5005, body_force=np.array([5e-2, 0.0]))
+        with pytest.raises(lbm.LBMBlowUp) as error:
+            lbm.run_with_checkpoints(
+                config, lbm.initial_state(config), params, 400, interval=50, checkpoint=tmp_path / "x.h5"
+            )
+        assert error.value.step > 0 and "step" in str(error.value)
