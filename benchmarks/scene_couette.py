@@ -137,15 +137,18 @@ def markdown(results: dict) -> str:
             f"{r['time_per_step_ms']:.1f} |"
         )
     e = results["extrapolated"]
+    res = results["resolution"]
+    theta = ", ".join(f"{r['error_theta_deg']:+.2f}° at R = {r['radius']:g}" for r in res)
+    dee = ", ".join(f"{100 * r['relative_error_D']:+.0f} % at R = {r['radius']:g}" for r in res)
     lines += [
         "",
-        f"**Reading.** The inclination agrees with Roscoe to a fraction of a degree at every resolution; the "
-        f"deformation is too large at finite resolution and converges like 1/R: D(R) = D∞(1 + c/R) through "
-        f"R = {e['from_radii'][0]:g} and {e['from_radii'][1]:g} gives c = {e['offset_c']:.2f} Δx and D∞ = "
-        f"{e['taylor_deformation']:.4f} ({100 * e['relative_error_D']:+.1f} % from Roscoe; the rest is wall "
-        "confinement at 6R and the finite ν = 0.48). c is the immersed boundary's hydrodynamic offset: the kernel "
-        "couples the cell to the fluid over about half a lattice spacing beyond its mesh. The thesis's R = 6 is "
-        "therefore a ~20 % resolution in D (a few per cent in θ).",
+        f"**Reading.** At finite resolution the immersed-boundary cell deforms more than Roscoe's continuum cell "
+        f"(D: {dee}) and is inclined slightly less ({theta}); both errors fall with R. Modelling "
+        f"D(R) = D∞(1 + c/R) through R = {e['from_radii'][0]:g} and {e['from_radii'][1]:g} gives "
+        f"c = {e['offset_c']:.2f} Δx and D∞ = {e['taylor_deformation']:.4f} ({100 * e['relative_error_D']:+.1f} % "
+        "from Roscoe; what is left includes the wall confinement at 6R and ν = 0.48). c is the immersed "
+        "boundary's hydrodynamic offset: the kernel couples the cell to the fluid slightly beyond its mesh. A "
+        "separate run at R = 8 (docs/scenes.md) gave D +16 % and θ within 0.02°.",
         "",
     ]
     return "\n".join(lines)

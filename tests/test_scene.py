@@ -102,8 +102,8 @@ def test_passive_tracer_follows_lattice_couette_flow():
 def test_couette_cell_against_roscoe():
     # R = 4 lattice units, box 6R × 7R × 5R, Ca = 0.1, neo-Hookean ν = 0.48, trilinear kernel, 2000 steps
     # (γ̇t = 5; D is steady after γ̇t ≈ 2). At this resolution the IBM cell deforms MORE than Roscoe's
-    # continuum cell: its hydrodynamic radius is ~0.6 Δx larger than the mesh (benchmarks/scene_couette.py:
-    # +24 % at R = 5, +17 % at R = 8, converging like 1/R). Tolerance: D within +15 … +40 % of Roscoe (it must
+    # continuum cell: the kernel couples it to the fluid beyond its mesh (benchmarks/scene_couette.py: +31 % at
+    # R = 4, +24 % at R = 5, +16 % at R = 8, roughly like 1/R). Tolerance: D within +15 … +40 % of Roscoe (it must
     # be above: a smaller D would mean a different error), inclination within 4°.
     s = sc.Scene(
         geometry="couette",
