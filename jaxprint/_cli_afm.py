@@ -17,7 +17,6 @@ Registered by :func:`jaxprint.cli.build_parser` (:func:`add_parser`) and :func:`
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -25,7 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import _agg_figure, _find_column, _is_number, _split_header_cell, check_can_write, check_plot_suffix
+from .io import (
+    _agg_figure,
+    _find_column,
+    _is_number,
+    _split_header_cell,
+    check_can_write,
+    check_plot_suffix,
+    read_table_rows,
+)
 from .units import parse_quantity
 
 __all__ = ["add_parser", "add_fit_afm_parser", "read_curve_csv", "read_instrument_file"]
@@ -67,19 +74,7 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
     from .fit.afm import AFMData
 
     path = Path(path)
-    with path.open(newline="", encoding="utf-8-sig") as handle:
-        lines = [(n, t.rstrip("\r\n")) for n, t in enumerate(handle, start=1)]
-    lines = [(n, t) for n, t in lines if t.strip() and not t.lstrip().startswith("#")]
-    if not lines:
-        raise ValueError(f"{path}: no header row (the file is empty)")
-    header_line, header_text = lines[0]
-    delimiter = next((d for d in (",", ";", "\t") if d in header_text), ",")
-
-    def cells(text):
-        return [c.strip() for c in next(csv.reader([text], delimiter=delimiter))]
-
-    header = cells(header_text)
-    where = f"{path}: line {header_line}"
+    where, header, data_rows = read_table_rows(path)
     if all(_is_number(c) for c in header):
         raise ValueError(f"{where}: no header row; name the columns, e.g. 'deformation [-], force [nN]'")
     split = [_split_header_cell(c) for c in header]
@@ -109,8 +104,7 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
         None if sigma_col is None else _unit_factor(split[sigma_col][1], "N", where, header[sigma_col])
     )
     rows = {"x": [], "force": [], "sigma": []}
-    for number, text in lines[1:]:
-        row = cells(text)
+    for number, row in data_rows:
         for key, col, factor in (
             ("x", x_col, x_factor),
             ("force", force_col, force_factor),

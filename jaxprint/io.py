@@ -19,6 +19,7 @@ import numpy as np
 from .units import parse_quantity
 
 __all__ = [
+    "read_table_rows",
     "read_viscosity_csv",
     "CapillaryTable",
     "read_capillary_csv",
@@ -82,19 +83,7 @@ def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
         OSError: if the file cannot be read.
     """
     path = Path(path)
-    with path.open(newline="", encoding="utf-8-sig") as handle:
-        lines = [(number, text.rstrip("\r\n")) for number, text in enumerate(handle, start=1)]
-    lines = [(number, text) for number, text in lines if text.strip() and not text.lstrip().startswith("#")]
-    if not lines:
-        raise ValueError(f"{path}: no header row (the file is empty)")
-    header_line, header_text = lines[0]
-    delimiter = next((d for d in _DELIMITERS if d in header_text), ",")
-
-    def cells(text: str) -> list[str]:
-        return [cell.strip() for cell in next(csv.reader([text], delimiter=delimiter))]
-
-    header = cells(header_text)
-    where = f"{path}: line {header_line}"
+    where, header, rows = read_table_rows(path)
     if all(_is_number(cell) for cell in header):
         raise ValueError(
             f"{where}: no header row; the first line must name the columns, e.g. "
@@ -122,8 +111,7 @@ def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
 
     values: dict[str, list[float]] = {key: [] for key in columns}
     row_lines: list[int] = []
-    for number, text in lines[1:]:
-        row = cells(text)
+    for number, row in rows:
         for key, (index, _) in columns.items():
             here = f"{path}: line {number}, column {header[index]!r}"
             if index >= len(row) or not row[index]:
@@ -154,6 +142,35 @@ def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
             "(average repeated measurements first)"
         )
     return shear_rate, viscosity
+
+
+def read_table_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]]]:
+    """The rows of a delimited text table: ``(where, header cells, [(line number, cells), ...])``.
+
+    Blank lines and lines starting with ``#`` are skipped; the delimiter is whichever of comma, semicolon or tab
+    the header uses; ``where`` is ``"<path>: line <n>"`` of the header, for error messages. Shared by every CSV
+    reader (viscosity, capillary and AFM curves).
+
+    Raises:
+        ValueError: if the file has no non-comment line.
+    """
+    path = Path(path)
+    with path.open(newline="", encoding="utf-8-sig") as handle:
+        lines = [(number, text.rstrip("\r\n")) for number, text in enumerate(handle, start=1)]
+    lines = [(number, text) for number, text in lines if text.strip() and not text.lstrip().startswith("#")]
+    if not lines:
+        raise ValueError(f"{path}: no header row (the file is empty)")
+    header_line, header_text = lines[0]
+    delimiter = next((d for d in _DELIMITERS if d in header_text), ",")
+
+    def cells(text: str) -> list[str]:
+        return [cell.strip() for cell in next(csv.reader([text], delimiter=delimiter))]
+
+    return (
+        f"{path}: line {header_line}",
+        cells(header_text),
+        [(number, cells(text)) for number, text in lines[1:]],
+    )
 
 
 def _is_number(text: str) -> bool:
@@ -238,19 +255,7 @@ def read_capillary_csv(path) -> CapillaryTable:
         OSError: if the file cannot be read.
     """
     path = Path(path)
-    with path.open(newline="", encoding="utf-8-sig") as handle:
-        lines = [(number, text.rstrip("\r\n")) for number, text in enumerate(handle, start=1)]
-    lines = [(number, text) for number, text in lines if text.strip() and not text.lstrip().startswith("#")]
-    if not lines:
-        raise ValueError(f"{path}: no header row (the file is empty)")
-    header_line, header_text = lines[0]
-    delimiter = next((d for d in _DELIMITERS if d in header_text), ",")
-
-    def cells(text: str) -> list[str]:
-        return [cell.strip() for cell in next(csv.reader([text], delimiter=delimiter))]
-
-    header = cells(header_text)
-    where = f"{path}: line {header_line}"
+    where, header, rows = read_table_rows(path)
     example = "'pressure_drop [kPa], flow_rate [uL/min]' or 'pressure [kPa], mass_flow_rate [mg/min]'"
     if all(_is_number(cell) for cell in header):
         raise ValueError(f"{where}: no header row; the first line must name the columns, e.g. {example}")
@@ -302,8 +307,7 @@ def read_capillary_csv(path) -> CapillaryTable:
 
     values: dict[str, list[float]] = {key: [] for key in present}
     row_lines: list[int] = []
-    for number, text in lines[1:]:
-        row = cells(text)
+    for number, row in rows:
         for key, i in present.items():
             here = f"{path}: line {number}, column {header[i]!r}"
             if i >= len(row) or not row[i]:
