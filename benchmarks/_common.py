@@ -184,3 +184,40 @@ def machine_info(keys: Sequence[str] = MACHINE_KEYS, **values) -> dict:
     for key in keys:
         info[key] = values[key] if key in values else _PROVIDERS[key]()
     return info
+
+
+# ============================================================================================ script driver
+
+
+def standard_arguments(parser) -> None:
+    """Add the options every benchmark shares: ``--quick``, ``--markdown FILE``, ``--output FILE``,
+    ``--from-results FILE`` (re-render a saved JSON without measuring)."""
+    parser.add_argument("--quick", action="store_true", help="a smaller, faster run (separate JSON)")
+    parser.add_argument("--markdown", type=Path, help="regenerate this script's section of that file")
+    parser.add_argument(
+        "--output", type=Path, help="JSON results file (default benchmarks/results/NAME.json)"
+    )
+    parser.add_argument("--from-results", type=Path, help="re-render a saved JSON without measuring")
+
+
+def measure_or_load(args, section: str, measure: Callable[[], dict], markdown: Callable[[dict], str]) -> dict:
+    """The common tail of a benchmark's ``main``: measure (or load ``--from-results``), write the JSON
+    (``benchmarks/results/<section>[_quick].json`` unless ``--output``), regenerate the Markdown section if
+    ``--markdown`` is given, and print it."""
+    import json
+    import sys
+
+    if args.from_results:
+        results = json.loads(Path(args.from_results).read_text())
+    else:
+        results = measure()
+        out = (
+            args.output or REPO / "benchmarks" / "results" / f"{section}{'_quick' if args.quick else ''}.json"
+        )
+        Path(out).write_text(json.dumps(jsonable(results), indent=2))
+        print(f"wrote {out}", file=sys.stderr)
+    text = markdown(results)
+    if args.markdown:
+        update_markdown(args.markdown, section, text)
+    print(text)
+    return results

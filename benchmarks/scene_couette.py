@@ -13,11 +13,8 @@ Usage: ``.venv/bin/python benchmarks/scene_couette.py [--quick] [--markdown docs
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 import time
-from pathlib import Path
 
 import jax
 
@@ -30,7 +27,6 @@ from jaxprint import roscoe  # noqa: E402
 from jaxprint import scene as sc  # noqa: E402
 
 SECTION = "scene_couette"
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_case(radius: float, ca: float, kernel: str = "trilinear") -> dict:
@@ -156,24 +152,9 @@ def markdown(results: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--markdown", type=Path)
-    parser.add_argument("--output", type=Path)
-    parser.add_argument("--from-results", type=Path)
+    _common.standard_arguments(parser)
     args = parser.parse_args(argv)
-    if args.from_results:
-        results = json.loads(args.from_results.read_text())
-    else:
-        results = measure(args.quick)
-        out = (
-            args.output
-            or ROOT / "benchmarks" / "results" / f"scene_couette{'_quick' if args.quick else ''}.json"
-        )
-        out.write_text(json.dumps(_common.jsonable(results), indent=2))
-        print(f"wrote {out}", file=sys.stderr)
-    if args.markdown:
-        _common.update_markdown(args.markdown, SECTION, markdown(results))
-    print(markdown(results))
+    _common.measure_or_load(args, SECTION, lambda: measure(args.quick), markdown)
     return 0
 
 

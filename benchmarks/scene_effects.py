@@ -17,11 +17,8 @@ It reports ms/step and the ratio to ``newtonian``. Usage: ``.venv/bin/python ben
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import jax
 
@@ -35,7 +32,6 @@ from jaxprint import lbm, rheology  # noqa: E402
 from jaxprint import scene as sc  # noqa: E402
 
 SECTION = "scene_effects"
-ROOT = Path(__file__).resolve().parents[1]
 SIZE = dict(width=48, length=64, depth=48)
 RATE = 1e-3
 
@@ -141,25 +137,10 @@ def markdown(results: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=10)
-    parser.add_argument("--markdown", type=Path)
-    parser.add_argument("--output", type=Path)
-    parser.add_argument("--from-results", type=Path)
-    parser.add_argument("--quick", action="store_true", help="3 rounds")
+    parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds (--quick: 3)")
+    _common.standard_arguments(parser)
     args = parser.parse_args(argv)
-    if args.from_results:
-        results = json.loads(args.from_results.read_text())
-    else:
-        results = measure(3 if args.quick else args.rounds)
-        out = (
-            args.output
-            or ROOT / "benchmarks" / "results" / f"scene_effects{'_quick' if args.quick else ''}.json"
-        )
-        out.write_text(json.dumps(_common.jsonable(results), indent=2))
-        print(f"wrote {out}", file=sys.stderr)
-    if args.markdown:
-        _common.update_markdown(args.markdown, SECTION, markdown(results))
-    print(markdown(results))
+    _common.measure_or_load(args, SECTION, lambda: measure(3 if args.quick else args.rounds), markdown)
     return 0
 
 
