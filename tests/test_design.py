@@ -241,3 +241,59 @@ def test_ink_design_minimises_cell_strain_at_the_required_flow():
     for k in (0.1, 1.0, 5.0):  # feasible points on the constraint, smaller K: worse
         assert deformation(5.0 * (1.0 + k**alpha), k) > best
     assert deformation(float(r.design["eta0"]) * 1.5, 10.0) > best  # feasible, more viscous: worse
+
+
+# ====================================================================== gradients against finite differences
+
+
+def _fd_check(fun, args, point: dict, step: float = 1e-5):
+    """Objective gradient and constraint Jacobian of ``fun(x, args)`` by jax.jacfwd against central differences
+    in ln x (relative step 1e-5: truncation ~1e-10 relative, rounding ~1e-16/1e-5 = 1e-11)."""
+    names = sorted(point)
+
+    def flat(v):
+        f, c, _ = fun(dict(zip(names, jnp.exp(v), strict=True)), args)
+        return jnp.concatenate([jnp.atleast_1d(f), c])
+
+    v0 = jnp.log(jnp.asarray([point[n] for n in names], jnp.float64))
+    jac = np.asarray(jax.jacfwd(flat)(v0))
+    rev = np.asarray(jax.jacrev(flat)(v0))
+    fd = np.empty_like(jac)
+    for k in range(len(names)):
+        e = np.zeros(len(names))
+        e[k] = step
+        fd[:, k] = (np.asarray(flat(v0 + e)) - np.asarray(flat(v0 - e))) / (2 * step)
+    return jac, rev, fd
+
+
+def test_needle_problem_gradients_match_finite_differences():
+    """d(−ln Q, ln σ_vM/σ*)/d(ln A, ln Δp) through pipe.solve (implicit-function derivative of the flow) and
+    roscoe.steady_shear (implicit derivative of its Newton solve), at an interior design where the constraint
+    is not active. Tolerance 1e-6 relative to the largest entry: the FD error (above) plus the solvers'
+    Newton tolerances (~1e-10 relative) amplified by 1/step."""
+    fun, _, args = design.needle_problem(INK, **NEEDLE)
+    jac, rev, fd = _fd_check(fun, args, {"radius": 150e-6, "pressure_drop": 2e5})
+    scale = np.max(np.abs(fd))
+    assert scale > 0.1  # the derivatives are O(1) in log coordinates (−ln Q vs ln A: about −3 to −4)
+    np.testing.assert_allclose(jac, fd, atol=1e-6 * scale)
+    np.testing.assert_allclose(rev, jac, atol=1e-12 * scale)
+    # columns in sorted order: pressure_drop, radius. Pipe-flow scaling: Q = π A³ φ(τ_w) with τ_w = Δp A/(2L),
+    # so ∂ ln Q/∂ ln A = 3 + ∂ ln Q/∂ ln Δp exactly, and a shear-thinning Cross ink has
+    # 1 < ∂ ln Q/∂ ln Δp < 1/(1 − α) (Newtonian plateau to power-law limit)
+    assert -1 / (1 - float(INK.alpha)) < jac[0, 0] < -1.0
+    assert jac[0, 1] == pytest.approx(jac[0, 0] - 3.0, abs=1e-8)
+
+
+def test_ink_problem_gradients_match_finite_differences():
+    """d(ln D, ln η*/η_rest)/d(ln η0, ln K) at Q = 1 µL/s through the flow-rate solve and Roscoe. The rest
+    viscosity entry has the closed form ∂ ln η(γ̇)/∂ ln η0 = 1 for the Cross model (η ∝ η0), so the constraint
+    row's η0 entry is exactly −1. Tolerances as for the needle problem."""
+    bounds = {"eta0": (1.0, 100.0), "K": (1e-3, 10.0)}
+    kw = dict(radius=100e-6, flow_rate=1e-9, min_rest_viscosity=5.0, rest_shear_rate=1.0)
+    fun, _, args = design.ink_problem(INK, bounds, **kw)
+    jac, rev, fd = _fd_check(fun, args, {"eta0": 10.0, "K": 0.1})
+    scale = np.max(np.abs(fd))
+    assert scale > 0.1
+    np.testing.assert_allclose(jac, fd, atol=1e-6 * scale)
+    np.testing.assert_allclose(rev, jac, atol=1e-12 * scale)
+    assert jac[1, 1] == pytest.approx(-1.0, abs=1e-12)  # columns in sorted order: K, eta0
