@@ -1,13 +1,20 @@
 """Accuracy versus time of the immersed-boundary cell: a neo-Hookean cell in plane Couette flow against Roscoe.
 
-For cell radii R = 4, 5, 6, 8 lattice units (mesh h = 0.2 R, 661 vertices; box 7R × 6R × 5R between the walls,
-wall speed 0.03, γ̇ = 0.01/R, τ = 1, γ̇t = 5) at Ca = 0.1, and for Ca = 0.05, 0.2, 0.5 at R = 5, it runs the
-coupled LB/IBM scene (`jaxprint.scene`), and reports the steady Taylor deformation D and inclination θ against
-Roscoe theory (`jaxprint.roscoe.steady_shear`, viscosity ratio 1: the IBM cell holds the same fluid), the wall
-time and the time per step, and a Richardson extrapolation of D in 1/R from the two finest radii.
+One neo-Hookean cell (ν = 0.48, unit-sphere mesh h = 0.2: 661 vertices, 2694 tetrahedra, scaled to the radius
+R) centred between two walls moving at ∓0.04 Δx/Δt (box 7R × H × 5R, periodic x and z, trilinear kernel), TRT
+with τ⁺ = 2 (ν = ½, particle Reynolds number γ̇R²/ν = 0.016 R) and magic parameter Λ, started from the linear
+shear profile and run to γ̇t = 5 (γ̇t = 8 for Ca >= 0.5). Studies:
+
+* Λ at R = 6, H = 10R, Ca = 0.1 (the steady coupled solution depends on Λ, not on τ separately);
+* resolution R = 4, 6, 8, 10 for Λ = 1/4 (BGK τ = 1's value) and Λ = 9/4 (BGK τ = 2's value), H = 10R;
+* capillary number Ca = 0.05 … 0.5 at R = 6, H = 10R, Λ = 9/4;
+* wall confinement H = 6R, 10R, 15R at R = 6, Λ = 9/4 (pub2 used 15R).
+
+Reported: the Taylor deformation D and inclination θ against Roscoe theory (`jaxprint.roscoe.steady_shear`,
+viscosity ratio 1: the IBM cell holds the same fluid), the volume ratio, the wall time and the time per step.
 
 Usage: ``.venv/bin/python benchmarks/scene_couette.py [--quick] [--markdown docs/benchmarks.md]
-[--output FILE] [--from-results FILE]``. Full run: about 5–10 minutes on 2 cores; ``--quick``: R = 4, 5 only.
+[--output FILE] [--from-results FILE]``. Full run: about 15 minutes on 2 cores; ``--quick``: R = 4, both Λ.
 """
 
 from __future__ import annotations
@@ -27,27 +34,33 @@ from jaxprint import roscoe  # noqa: E402
 from jaxprint import scene as sc  # noqa: E402
 
 SECTION = "scene_couette"
+WALL_SPEED = 0.04
+TAU = 2.0
+LAMBDA_LOW, LAMBDA_HIGH = 0.25, 2.25
 
 
-def run_case(radius: float, ca: float, kernel: str = "trilinear") -> dict:
-    rate = 0.01 / radius
+def run_case(radius: float, ca: float = 0.1, magic: float = LAMBDA_HIGH, height: float = 10.0) -> dict:
+    width = int(round(height * radius))
+    rate = 2.0 * WALL_SPEED / width
     s = sc.Scene(
         geometry="couette",
-        size=dict(width=int(6 * radius), length=int(7 * radius), depth=int(5 * radius)),
+        size=dict(width=width, length=int(round(7 * radius)), depth=int(round(5 * radius))),
         shear_rate=rate,
-        kernel=kernel,
+        relaxation_time=TAU,
+        collision="trt",
+        magic=magic,
+        kernel="trilinear",
         cells=(sc.CellSpec(radius=radius, capillary_number=ca, element_size=0.2),),
     )
     compiled = sc.compile_scene(s)
-    steps = int(round(5.0 / rate))
+    strain = 8.0 if ca >= 0.5 else 5.0
+    block = int(round(strain / rate / 10))
     state = compiled.initial_state()
     t0 = time.perf_counter()
-    warm = compiled.run(state, 10)
-    jax.block_until_ready(warm)
+    jax.block_until_ready(compiled.run(state, 10))
     compile_time = time.perf_counter() - t0
     t0 = time.perf_counter()
     history = []
-    block = steps // 10
     for _ in range(10):
         state = compiled.run(state, block)
         history.append(float(compiled.observe(state)["taylor_deformation"][0]))
@@ -60,9 +73,12 @@ def run_case(radius: float, ca: float, kernel: str = "trilinear") -> dict:
     return {
         "radius": radius,
         "capillary_number": ca,
-        "kernel": kernel,
+        "magic": magic,
+        "height_over_R": height,
+        "reynolds": rate * radius**2 / ((TAU - 0.5) / 3),
         "grid": list(compiled.config.shape),
         "steps": block * 10,
+        "shear_strain": rate * block * 10,
         "taylor_deformation": d,
         "inclination_deg": theta,
         "roscoe_taylor_deformation": d_r,
@@ -70,6 +86,7 @@ def run_case(radius: float, ca: float, kernel: str = "trilinear") -> dict:
         "relative_error_D": d / d_r - 1,
         "error_theta_deg": theta - theta_r,
         "D_change_last_tenth": history[-1] - history[-2],
+        "history_D": history,
         "volume_ratio": float(obs["volume_ratio"][0]),
         "wall_time_s": wall,
         "time_per_step_ms": 1e3 * wall / (block * 10),
@@ -78,29 +95,51 @@ def run_case(radius: float, ca: float, kernel: str = "trilinear") -> dict:
 
 
 def measure(quick: bool) -> dict:
-    radii = [4.0, 5.0] if quick else [4.0, 5.0, 6.0, 8.0]
-    resolution = [run_case(r, 0.1) for r in radii]
-    sweep = [] if quick else [run_case(5.0, ca) for ca in (0.05, 0.2, 0.5)]
-    a, b = resolution[-2], resolution[-1]
-    # D(R) = D∞ (1 + c/R): two radii give D∞
-    ra, rb, da, db = a["radius"], b["radius"], a["taylor_deformation"], b["taylor_deformation"]
-    c = (da - db) / (db / ra - da / rb) if (db / ra - da / rb) != 0 else float("nan")
-    d_inf = db / (1 + c / rb)
-    extrapolated = {
-        "from_radii": [ra, rb],
-        "taylor_deformation": d_inf,
-        "relative_error_D": d_inf / b["roscoe_taylor_deformation"] - 1,
-        "offset_c": c,
-    }
+    cache: dict[tuple, dict] = {}
+
+    def case(radius, ca=0.1, magic=LAMBDA_HIGH, height=10.0):
+        key = (radius, ca, magic, height)
+        if key not in cache:
+            cache[key] = run_case(radius, ca, magic, height)
+        return cache[key]
+
+    radii = [4.0] if quick else [4.0, 6.0, 8.0, 10.0]
+    resolution = [case(r, magic=m) for m in (LAMBDA_LOW, LAMBDA_HIGH) for r in radii]
+    magic = [] if quick else [case(6.0, magic=m) for m in (LAMBDA_LOW, 1.0, LAMBDA_HIGH, 6.25)]
+    sweep = [] if quick else [case(6.0, ca) for ca in (0.05, 0.1, 0.2, 0.3, 0.5)]
+    confinement = [] if quick else [case(6.0, height=h) for h in (6.0, 10.0, 15.0)]
     return {
         "machine": _common.machine_info(
             (*_common.MACHINE_KEYS, "load_average"), load_average=_common.load_average()
         ),
+        "setup": {"wall_speed": WALL_SPEED, "tau_plus": TAU, "kernel": "trilinear", "mesh_h": 0.2},
         "resolution": resolution,
+        "magic": magic,
         "capillary_sweep": sweep,
-        "extrapolated": extrapolated,
+        "confinement": confinement,
         "quick": quick,
     }
+
+
+def _row(r: dict) -> str:
+    return (
+        f"| {r['radius']:g} | {r['magic']:g} | {r['height_over_R']:g}R | {r['capillary_number']:g} | "
+        f"{'×'.join(map(str, r['grid']))} | {r['steps']} | {r['taylor_deformation']:.4f} | "
+        f"{r['roscoe_taylor_deformation']:.4f} | {100 * r['relative_error_D']:+.1f} % | {r['inclination_deg']:.2f} | "
+        f"{r['roscoe_inclination_deg']:.2f} | {r['error_theta_deg']:+.2f} | {r['volume_ratio']:.4f} | "
+        f"{r['wall_time_s']:.0f} | {r['time_per_step_ms']:.1f} |"
+    )
+
+
+HEADER = [
+    "| R [Δx] | Λ | H | Ca | grid | steps | D | D Roscoe | D error | θ [deg] | θ Roscoe | θ error [deg] | V/V0 | "
+    "time [s] | ms/step |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def _errors(rows, key="radius", fmt="R = {:g}") -> str:
+    return ", ".join(f"{100 * r['relative_error_D']:+.1f} % at {fmt.format(r[key])}" for r in rows)
 
 
 def markdown(results: dict) -> str:
@@ -110,43 +149,69 @@ def markdown(results: dict) -> str:
         "",
         f"_Generated on {m['date']} by `.venv/bin/python benchmarks/scene_couette.py"
         f"{' --quick' if results['quick'] else ''} --markdown docs/benchmarks.md`; every number is in "
-        "`benchmarks/results/scene_couette.json`. Do not edit between the markers; rerun the script._",
+        f"`benchmarks/results/scene_couette{'_quick' if results['quick'] else ''}.json`. Do not edit between the "
+        "markers; rerun the script._",
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores, load {m['load_average']} at the start (shared, "
         f"noisy), JAX {m['jax']} on `{m['backend']}`, LB float32, cell float64.",
         "",
         "**Problem.** One neo-Hookean cell (ν = 0.48, unit-sphere mesh h = 0.2: 661 vertices, 2694 tetrahedra, "
-        "scaled to R) centred between two walls moving at ∓0.03 (box 7R × 6R × 5R, periodic x and z, BGK τ = 1, "
-        "trilinear kernel), started from the linear shear profile, γ̇t = 5. Roscoe: viscosity ratio 1 (the IBM "
-        "cell holds the same fluid as outside).",
+        f"scaled to R) centred between two walls moving at ∓{WALL_SPEED} (box 7R × H × 5R, periodic x and z, "
+        f"trilinear kernel), TRT τ⁺ = {TAU:g} with magic parameter Λ, started from the linear shear profile, "
+        "γ̇t = 5 (8 for Ca = 0.5). Roscoe: viscosity ratio 1 (the IBM cell holds the same fluid as outside).",
         "",
-        "| R [Δx] | Ca | grid | steps | D | D Roscoe | D error | θ [deg] | θ Roscoe | θ error [deg] | V/V0 | "
-        "time [s] | ms/step |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *HEADER,
     ]
-    for r in results["resolution"] + results["capillary_sweep"]:
-        lines.append(
-            f"| {r['radius']:g} | {r['capillary_number']:g} | {'×'.join(map(str, r['grid']))} | {r['steps']} | "
-            f"{r['taylor_deformation']:.4f} | {r['roscoe_taylor_deformation']:.4f} | "
-            f"{100 * r['relative_error_D']:+.1f} % | {r['inclination_deg']:.2f} | {r['roscoe_inclination_deg']:.2f} | "
-            f"{r['error_theta_deg']:+.2f} | {r['volume_ratio']:.4f} | {r['wall_time_s']:.1f} | "
-            f"{r['time_per_step_ms']:.1f} |"
-        )
-    e = results["extrapolated"]
+    groups = [
+        ("resolution", "Resolution (Ca = 0.1, H = 10R)"),
+        ("magic", "Magic parameter (R = 6, Ca = 0.1, H = 10R)"),
+        ("capillary_sweep", "Capillary number (R = 6, Λ = 9/4, H = 10R)"),
+        ("confinement", "Wall distance (R = 6, Λ = 9/4, Ca = 0.1)"),
+    ]
+    for key, title in groups:
+        rows = results.get(key) or []
+        if rows:
+            lines.append(f"| **{title}** |" + " |" * 14)
+            lines += [_row(r) for r in rows]
     res = results["resolution"]
-    theta = ", ".join(f"{r['error_theta_deg']:+.2f}° at R = {r['radius']:g}" for r in res)
-    dee = ", ".join(f"{100 * r['relative_error_D']:+.0f} % at R = {r['radius']:g}" for r in res)
-    lines += [
-        "",
-        f"**Reading.** At finite resolution the immersed-boundary cell deforms more than Roscoe's continuum cell "
-        f"(D: {dee}) and is inclined slightly less ({theta}); both errors fall with R. Modelling "
-        f"D(R) = D∞(1 + c/R) through R = {e['from_radii'][0]:g} and {e['from_radii'][1]:g} gives "
-        f"c = {e['offset_c']:.2f} Δx and D∞ = {e['taylor_deformation']:.4f} ({100 * e['relative_error_D']:+.1f} % "
-        "from Roscoe; what is left includes the wall confinement at 6R and ν = 0.48). c is the immersed "
-        "boundary's hydrodynamic offset: the kernel couples the cell to the fluid slightly beyond its mesh. A "
-        "separate run at R = 8 (docs/scenes.md) gave D +16 % and θ within 0.02°.",
-        "",
-    ]
+    low = [r for r in res if r["magic"] == LAMBDA_LOW]
+    high = [r for r in res if r["magic"] == LAMBDA_HIGH]
+    spread_high = max(r["relative_error_D"] for r in high) - min(r["relative_error_D"] for r in high)
+    if len(high) < 2:
+        lines += [
+            "",
+            f"**Reading (quick run, one radius).** Λ = 1/4: D {_errors(low)}; Λ = 9/4: D {_errors(high)}. The "
+            "full run (without --quick) gives the resolution, Λ, Ca and confinement studies.",
+            "",
+        ]
+        return "\n".join(lines)
+    text = (
+        f"**Reading.** The deformation of the immersed-boundary cell depends on the TRT magic parameter Λ at "
+        f"finite resolution, and on Λ alone (at fixed Λ the steady TRT solution does not depend on τ). With "
+        f"Λ = 1/4 (what BGK at τ = 1 has) the cell deforms more than Roscoe's ({_errors(low)}), an error that "
+        f"falls with R; with Λ = 9/4 (BGK at τ = 2) D is nearly independent of the resolution ({_errors(high)}; "
+        f"spread {100 * spread_high:.1f} points), which is where the Λ = 1/4 series is heading."
+    )
+    if results.get("magic"):
+        text += f" At R = 6 the error goes from {_errors(results['magic'], 'magic', 'Λ = {:g}')}."
+    if results.get("capillary_sweep"):
+        sweep = results["capillary_sweep"]
+        worst = max(abs(r["relative_error_D"]) for r in sweep)
+        worst_theta = max(abs(r["error_theta_deg"]) for r in sweep)
+        text += (
+            f" Over Ca = {sweep[0]['capillary_number']:g}–{sweep[-1]['capillary_number']:g} at R = 6 and Λ = 9/4, "
+            f"|D error| <= {100 * worst:.1f} % and |θ error| <= {worst_theta:.1f}°."
+        )
+    if results.get("confinement"):
+        text += (
+            f" Wall confinement raises D: {_errors(results['confinement'], 'height_over_R', 'H = {:g}R')}."
+        )
+    text += (
+        " What remains at Λ = 9/4 (a few per cent below Roscoe, independent of R) is not a resolution error; "
+        "candidates are the walls and the periodic images (φ = 1.2 %), the compressibility ν = 0.48 and Roscoe's "
+        "approximations for a neo-Hookean solid."
+    )
+    lines += ["", text, ""]
     return "\n".join(lines)
 
 

@@ -125,6 +125,10 @@ class Scene:
         ink: ``None`` (Newtonian) or a mapping ``{"model": "cross", "eta0": …, "K": …, "alpha": …}`` in lattice
             units (η in ρΔx²/Δt, K in Δt), any model of :func:`jaxprint.rheology.make_ink`.
         collision: ``"bgk"``, ``"trt"`` or ``"mrt"``.
+        magic: TRT magic parameter Λ = (τ⁺ − ½)(τ⁻ − ½) (``collision = "trt"`` only; BGK is TRT with
+            Λ = (τ − ½)²). The steady coupled LB/IBM solution depends on Λ, not on τ separately, and at a
+            resolution of a few Δx per cell radius the deformation of an immersed-boundary cell depends strongly
+            on Λ (``docs/scenes.md``, "Accuracy"); with TRT, τ can be raised (lower Re) at fixed Λ.
         shear_rate: Couette shear rate γ̇ [1/Δt]: the walls move at ∓γ̇W/2.
         body_force: uniform force density (3,) (a pressure gradient −G along the axis) or ``None``.
         inlet_velocity: mean inflow speed [Δx/Δt] for geometries with an inlet (plug profile at the inlet plane).
@@ -145,6 +149,7 @@ class Scene:
     relaxation_time: float = 1.0
     ink: Mapping[str, Any] | None = None
     collision: Literal["bgk", "trt", "mrt"] = "bgk"
+    magic: float | None = None
     shear_rate: float | None = None
     body_force: tuple[float, float, float] | None = None
     inlet_velocity: float | None = None
@@ -162,6 +167,12 @@ class Scene:
         if self.geometry not in GEOMETRIES:
             raise ValueError(f"Scene: parameter 'geometry' = {self.geometry!r} is not one of {GEOMETRIES}")
         check_value("Scene", "relaxation_time", self.relaxation_time, low=0.5, low_open=True)
+        if self.magic is not None:
+            if self.collision != "trt":
+                raise ValueError(
+                    f"Scene: parameter 'magic' = {self.magic} needs collision = 'trt' (got {self.collision!r})"
+                )
+            check_value("Scene", "magic", self.magic, low=0.0, low_open=True, high=100.0)
         ibm.support_width(self.kernel)
         object.__setattr__(self, "cells", tuple(self.cells))
         object.__setattr__(self, "size", dict(self.size))
@@ -577,6 +588,7 @@ def compile_scene(scene: Scene) -> CompiledScene:
         ink=ink,
         body_force=None if scene.body_force is None else np.asarray(scene.body_force, float),
         boundary_velocity=boundary_velocity,
+        **({} if scene.magic is None else {"magic": scene.magic}),
     )
     eta = _viscosity(scene, ink)
     n_cells = len(scene.cells)

@@ -34,17 +34,23 @@ OUT.mkdir(parents=True, exist_ok=True)
 
 # %% [markdown]
 # ## The scene
-# γ̇ is chosen so that the walls move at 0.03 lattice units per step (Mach ≈ 0.05); Ca = ηγ̇/µ sets the cell's
-# shear modulus. The fluid starts from the steady linear profile.
+# The walls move at 0.04 lattice units per step (Mach ≈ 0.07); Ca = ηγ̇/µ sets the cell's shear modulus. The
+# fluid starts from the steady linear profile. TRT with the magic parameter Λ = 9/4 and τ⁺ = 2: at a few lattice
+# spacings per cell radius the immersed-boundary cell's deformation depends on Λ, and at Λ = 9/4 it does not
+# depend on the resolution (`docs/scenes.md`, "Accuracy").
 
 # %%
 radius = 3.0 if FAST else 5.0
 ca = 0.2 if FAST else 0.1
-rate = 0.01 / radius
+width = int(10 * radius)
+rate = 2 * 0.04 / width
 scene = sc.Scene(
     geometry="couette",
-    size=dict(width=int(6 * radius), length=int(7 * radius), depth=int(5 * radius)),
+    size=dict(width=width, length=int(7 * radius), depth=int(5 * radius)),
     shear_rate=rate,
+    relaxation_time=2.0,
+    collision="trt",
+    magic=2.25,
     cells=(sc.CellSpec(radius=radius, capillary_number=ca, element_size=0.3 if FAST else 0.2),),
 )
 compiled = sc.compile_scene(scene)
@@ -71,9 +77,9 @@ assert abs(volume[-1] - 1) < 0.02, "the cell keeps its volume to ~1 % (ν = 0.48
 
 # %% [markdown]
 # ## Against Roscoe theory
-# At finite resolution the immersed-boundary cell deforms more than the continuum theory predicts (the kernel
-# couples it to the fluid about half a lattice spacing beyond its mesh; `docs/scenes.md`): +24 % in D at R = 5,
-# +16 % at R = 8, while θ agrees to a fraction of a degree once steady.
+# With Λ = 9/4 the deformation sits a few per cent below Roscoe's at every resolution tried (R = 4 … 10:
+# −4 … −6 %; the walls at 5R, the periodic images and ν = 0.48 account for differences of this size), and θ
+# agrees to about half a degree. With BGK at τ = 1 (Λ = 1/4) the same cell would deform ~20 % more at R = 5.
 
 # %%
 theory = roscoe.steady_shear(ca, 1.0, 1.0)
@@ -83,8 +89,8 @@ print(
 )
 if not FAST:
     ratio = deformation[-1] / d_theory
-    assert 1.1 < ratio < 1.4, ratio  # the measured R = 5 offset
-    assert abs(inclination[-1] - theta_theory) < 3.0
+    assert 0.915 < ratio < 0.995, ratio  # benchmarks/scene_couette.py: −4 … −6 % at R = 4 … 10
+    assert abs(inclination[-1] - theta_theory) < 1.5
 else:
     assert 0.0 < deformation[-1] < 1.0 and 0.0 < inclination[-1] < 46.0
 

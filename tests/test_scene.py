@@ -100,24 +100,29 @@ def test_passive_tracer_follows_lattice_couette_flow():
 
 @pytest.mark.slow
 def test_couette_cell_against_roscoe():
-    # R = 4 lattice units, box 6R × 7R × 5R, Ca = 0.1, neo-Hookean ν = 0.48, trilinear kernel, 2000 steps
-    # (γ̇t = 5; D is steady after γ̇t ≈ 2). At this resolution the IBM cell deforms MORE than Roscoe's
-    # continuum cell: the kernel couples it to the fluid beyond its mesh (benchmarks/scene_couette.py: +31 % at
-    # R = 4, +24 % at R = 5, +16 % at R = 8, roughly like 1/R). Tolerance: D within +15 … +40 % of Roscoe (it must
-    # be above: a smaller D would mean a different error), inclination within 4°.
+    # R = 4 lattice units, box 7R × 10R × 5R, Ca = 0.1, neo-Hookean ν = 0.48, trilinear kernel, TRT τ⁺ = 2 with
+    # Λ = 9/4, walls at ∓0.04, 2500 steps (γ̇t = 5; D is steady after γ̇t ≈ 2). benchmarks/scene_couette.py: at
+    # Λ = 9/4 the deformation is resolution-independent (−4.1, −5.5, −4.3, −4.1 % from Roscoe at R = 4, 6, 8,
+    # 10) — the Λ = 1/4 series (BGK τ = 1: +21, +11, +7, +5 %) converges towards it — and the few per cent
+    # left are the walls, periodic images and ν = 0.48, not resolution. Tolerance: D within 0.915 … 0.995 of
+    # Roscoe (the −4.5 % offset ± 4 points; Λ = 1/4 or a coupling error gives far more), θ within 1.5°
+    # (measured −0.5° at R = 4, +0.3 … +0.7° at R = 6–10), volume within 1 %.
     s = sc.Scene(
         geometry="couette",
-        size=dict(width=24, length=28, depth=20),
-        shear_rate=2.5e-3,
+        size=dict(width=40, length=28, depth=20),
+        shear_rate=2.0 * 0.04 / 40,
+        relaxation_time=2.0,
+        collision="trt",
+        magic=2.25,
         cells=(sc.CellSpec(radius=4.0, capillary_number=0.1, element_size=0.2),),
     )
     compiled = sc.compile_scene(s)
-    state = compiled.run(compiled.initial_state(), 2000)
+    state = compiled.run(compiled.initial_state(), 2500)
     obs = compiled.observe(state)
     theory = roscoe.steady_shear(0.1, 1.0, 1.0)
     ratio = float(obs["taylor_deformation"][0] / theory.taylor_deformation)
-    assert 1.15 < ratio < 1.40, ratio
-    assert abs(np.degrees(float(obs["inclination"][0] - theory.inclination))) < 4.0
+    assert 0.915 < ratio < 0.995, ratio
+    assert abs(np.degrees(float(obs["inclination"][0] - theory.inclination))) < 1.5
     assert abs(float(obs["volume_ratio"][0]) - 1) < 0.01
 
 
@@ -178,6 +183,10 @@ def test_bad_scenes():
         sc.CellSpec(radius=3.0)
     with pytest.raises(ValueError, match="wall speed"):
         sc.compile_scene(sc.Scene(**{**TINY_COUETTE, "shear_rate": 0.05}))
+    with pytest.raises(ValueError, match="magic.*trt"):
+        sc.Scene(**TINY_COUETTE, magic=0.25)
+    with pytest.raises(ValueError, match="magic"):
+        sc.Scene(**TINY_COUETTE, collision="trt", magic=-1.0)
     with pytest.raises(ValueError, match="overlap"):
         cells = (
             dataclasses.replace(TINY_CELL, center=(8.0, 7.5, 6.0)),
@@ -203,3 +212,21 @@ def test_example_scenes_load_and_compile():
         assert scene.cells, path
         compiled = sc.compile_scene(scene)  # checks cells inside the fluid, no overlaps, Mach
         assert compiled.config.force_field
+
+
+def test_trt_magic_reaches_the_lattice():
+    """TRT with Λ = (τ − ½)² has τ⁻ = τ⁺, i.e. it is BGK: the coupled run equals the BGK run to float32
+    round-off (1e-6 of the wall speed after 30 steps); another Λ changes the flow (by far more than that)."""
+    cell = (TINY_CELL,)
+    runs = {}
+    for key, extra in {
+        "bgk": dict(relaxation_time=1.5),
+        "trt_same": dict(relaxation_time=1.5, collision="trt", magic=1.0),
+        "trt_other": dict(relaxation_time=1.5, collision="trt", magic=0.1875),
+    }.items():
+        compiled = sc.compile_scene(sc.Scene(**TINY_COUETTE, cells=cell, **extra))
+        runs[key] = compiled.run(compiled.initial_state(), 30)
+    wall = 0.5 * 2e-3 * 14
+    np.testing.assert_allclose(runs["trt_same"].positions, runs["bgk"].positions, atol=1e-6 * wall)
+    np.testing.assert_allclose(runs["trt_same"].f, runs["bgk"].f, atol=1e-6)
+    assert float(jnp.max(jnp.abs(runs["trt_other"].f - runs["bgk"].f))) > 1e-5
