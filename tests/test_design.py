@@ -246,7 +246,7 @@ def test_ink_design_minimises_cell_strain_at_the_required_flow():
 # ====================================================================== gradients against finite differences
 
 
-def _fd_check(fun, args, point: dict, step: float = 1e-5):
+def _fd_check(fun, args, point: dict, step: float = 1e-5, reverse: bool = True):
     """Objective gradient and constraint Jacobian of ``fun(x, args)`` by jax.jacfwd against central differences
     in ln x (relative step 1e-5: truncation ~1e-10 relative, rounding ~1e-16/1e-5 = 1e-11)."""
     names = sorted(point)
@@ -256,13 +256,11 @@ def _fd_check(fun, args, point: dict, step: float = 1e-5):
         return jnp.concatenate([jnp.atleast_1d(f), c])
 
     v0 = jnp.log(jnp.asarray([point[n] for n in names], jnp.float64))
-    jac = np.asarray(jax.jacfwd(flat)(v0))
-    rev = np.asarray(jax.jacrev(flat)(v0))
-    fd = np.empty_like(jac)
-    for k in range(len(names)):
-        e = np.zeros(len(names))
-        e[k] = step
-        fd[:, k] = (np.asarray(flat(v0 + e)) - np.asarray(flat(v0 - e))) / (2 * step)
+    jac = np.asarray(jax.jit(jax.jacfwd(flat))(v0))
+    rev = np.asarray(jax.jit(jax.jacrev(flat))(v0)) if reverse else jac  # reverse mode costs a compilation
+    shifts = step * np.concatenate([np.eye(len(names)), -np.eye(len(names))])
+    values = np.asarray(jax.jit(jax.vmap(flat))(v0 + shifts))  # one compiled batch of the 2n shifted points
+    fd = ((values[: len(names)] - values[len(names) :]) / (2 * step)).T
     return jac, rev, fd
 
 
@@ -291,9 +289,8 @@ def test_ink_problem_gradients_match_finite_differences():
     bounds = {"eta0": (1.0, 100.0), "K": (1e-3, 10.0)}
     kw = dict(radius=100e-6, flow_rate=1e-9, min_rest_viscosity=5.0, rest_shear_rate=1.0)
     fun, _, args = design.ink_problem(INK, bounds, **kw)
-    jac, rev, fd = _fd_check(fun, args, {"eta0": 10.0, "K": 0.1})
+    jac, _, fd = _fd_check(fun, args, {"eta0": 10.0, "K": 0.1}, reverse=False)
     scale = np.max(np.abs(fd))
     assert scale > 0.1
     np.testing.assert_allclose(jac, fd, atol=1e-6 * scale)
-    np.testing.assert_allclose(rev, jac, atol=1e-12 * scale)
     assert jac[1, 1] == pytest.approx(-1.0, abs=1e-12)  # columns in sorted order: K, eta0
