@@ -370,6 +370,8 @@ def _table_cases(quick: bool) -> list[Case]:
         if size != 64:
             specs.append((size, "bgk", "newtonian", False, "float32", False))
             specs.append((size, "mrt", "cross", True, "float32", False))
+            # the same ink and force with BGK: MRT's own cost on top of the shear-thinning step
+            specs.append((size, "bgk", "cross", True, "float32", False))
             if not quick:
                 specs.append((size, "trt", "cross", True, "float32", False))
     # float64 and the cost of the diagnostics
@@ -447,7 +449,7 @@ def run_table(quick: bool, verbose: bool = True) -> dict:
         b = bound_by_dtype[r["dtype"]].get(r["size"])
         r["fraction_of_bound"] = None if b is None else r["mlups"] / b
     # headline ratios: MRT + Cross + force over BGK Newtonian without force, per size (same run)
-    ratios = {}
+    ratios, ratios_same_ink = {}, {}
     for size in sizes:
         pick = {
             (r["collision"], r["ink"], r["body_force"]): r["mlups"]
@@ -456,6 +458,8 @@ def run_table(quick: bool, verbose: bool = True) -> dict:
         }
         if ("bgk", "newtonian", False) in pick and ("mrt", "cross", True) in pick:
             ratios[str(size)] = pick[("bgk", "newtonian", False)] / pick[("mrt", "cross", True)]
+        if ("bgk", "cross", True) in pick and ("mrt", "cross", True) in pick:
+            ratios_same_ink[str(size)] = pick[("bgk", "cross", True)] / pick[("mrt", "cross", True)]
     layout = layout_study(32 if quick else 64, rounds + 1, verbose)
     sharded = _sharded_rows(sizes[-1], rounds)
     return {
@@ -477,6 +481,7 @@ def run_table(quick: bool, verbose: bool = True) -> dict:
         "bandwidth_float64_64": bw64,
         "rows": rows,
         "bgk_over_mrt_cross_force": ratios,
+        "bgk_cross_force_over_mrt_cross_force": ratios_same_ink,
         "layout_study": layout,
         "sharded": sharded,
         "wall_time_s": time.perf_counter() - began,
@@ -560,7 +565,11 @@ def markdown_section(results: dict) -> str:
         "",
         "**Ratios.** BGK (Newtonian, no force) over MRT + Cross + body force, same run: "
         + ", ".join(f"{k}³: {v:.2f}×" for k, v in ratios.items())
-        + " (issue target: within 1.5×).",
+        + " (issue target: within 1.5×). BGK over MRT, both with the Cross ink and the body force: "
+        + ", ".join(
+            f"{k}³: {v:.2f}×" for k, v in results.get("bgk_cross_force_over_mrt_cross_force", {}).items()
+        )
+        + ".",
         "",
         f"**Layout study** ({lay['size']}³, standalone BGK D3Q19, float32, periodic, {lay['rounds']} rounds, median "
         "MLUPS; the same arithmetic in each layout, checked to agree): "

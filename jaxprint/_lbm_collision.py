@@ -47,6 +47,8 @@ __all__ = [
     "half_force_stress",
     "mrt_even_rows",
     "mrt_corrections",
+    "mrt_correction_classes",
+    "mrt_direction_corrections",
     "collide_direction",
     "collide_reference",
 ]
@@ -187,15 +189,84 @@ def solve_relaxation_time(ink, shear_measure, rho, tau_min, tau_max, iterations:
     an implicit equation because P is measured before the collision that τ controls. Eliminating γ̇ = P/τ
     gives g(τ) = τ − ½ − η(P/τ)/(ρ c_s²) = 0, with g′(τ) = 1 − n(γ̇)(τ − ½)/τ > 0, where
     n = −d ln η/d ln γ̇ < 1 for every ``rheology`` model (their flow curves σ = ηγ̇ are strictly increasing):
-    the root is unique and lies in (½, τ(0)]. We take ``iterations`` Newton steps on g from τ(0) = ½ +
-    η(0)/(ρ c_s²) (capped at τ_max), each kept inside the bracket of the signs seen so far (bisection when
-    the Newton step leaves it); the result is clipped to [τ_min, τ_max] and γ̇ = P/τ. The clipped τ is the
-    exact solution of the clipped relation γ̇·clip(τ(γ̇)) = P for a shear-thinning ink (``docs/lbm.md``
-    §3.2). Each step costs one viscosity evaluation with its derivative (forward mode).
+    the root is unique and lies in (½, τ(0)]. Moreover g″(τ) = −P σ″(γ̇)/(τ³ ρ c_s²), so g is convex wherever
+    the flow curve is concave (every Cross ink, and Carreau–Yasuda with a2 ≤ 1).
 
-    Returns (shear_rate, relaxation_time, unclipped_relaxation_time); the last is τ_max (or above) when the
-    root lies above the ceiling.
+    Cross and Carreau–Yasuda inks (``docs/lbm.md`` §3.2): ``iterations`` Newton steps on g from the upper
+    end τ_hi = min(τ(0), τ_max) of the bracket [½ + η∞/(ρc_s²), τ_hi]. On a convex g, Newton from the right
+    of the root decreases monotonically to it (the tangent lies below g), so no step needs a safeguard; the
+    bracket of the signs seen so far (bisection if a step leaves it) is kept for inks whose flow curve is not
+    concave (Carreau–Yasuda with a2 > 1). Each step costs one x = (Kγ̇)^a = exp(a(ln KP − ln τ)), one more
+    log (Carreau–Yasuda) and exp, and two divisions, with the derivative in closed form. Other inks: the
+    same number of safeguarded Newton steps on g from the lower end ½ + η(2P)/(ρc_s²) of the bracket, η and
+    dη/dγ̇ by forward-mode differentiation of the ink's viscosity.
+
+    The result is clipped to [τ_min, τ_max] and γ̇ = P/τ. The clipped τ is the exact solution of the clipped
+    relation γ̇·clip(τ(γ̇)) = P for a shear-thinning ink (``docs/lbm.md`` §3.2).
+
+    Returns (shear_rate, relaxation_time, unclipped_relaxation_time); the last is τ(0) when the root lies
+    above the ceiling τ_max.
     """
+    if isinstance(ink, Cross | CarreauYasuda):
+        return _solve_closed_form(ink, shear_measure, rho, tau_min, tau_max, iterations)
+    return _solve_bracketed(ink, shear_measure, rho, tau_min, tau_max, iterations)
+
+
+def _solve_closed_form(ink, shear_measure, rho, tau_min, tau_max, iterations: int):
+    """Newton on g(τ) from τ_hi for Cross / Carreau–Yasuda inks (``solve_relaxation_time``).
+
+    With x = (KP/τ)^a (a = α or a1), g(τ) = τ − c0 − b φ(x), c0 = ½ + η∞/(ρc_s²), b = (η0 − η∞)/(ρc_s²),
+    φ = 1/(1 + x) (Cross, thesis (2.8)) or (1 + x)^(−a2/a1) (Carreau–Yasuda, pub1 eq. (9)), and
+    τ g′(τ) = τ − q with q = α b x φ² (Cross) or a2 b φ x/(1 + x) (Carreau–Yasuda), so that the Newton step
+    is τ − g τ/(τ − q).
+    """
+    dtype = shear_measure.dtype
+    positive = shear_measure > 0
+    p = jnp.where(positive, shear_measure, 0.0)
+    inv_rho_cs2 = (1.0 / CS2) / rho
+    cross = isinstance(ink, Cross)
+    exponent = ink.alpha if cross else ink.a1
+    c0 = 0.5 + ink.eta_inf * inv_rho_cs2
+    b = (ink.eta0 - ink.eta_inf) * inv_rho_cs2
+    tau_rest = 0.5 + ink_viscosity(ink, jnp.zeros((), dtype)) * inv_rho_cs2
+    log_kp = jnp.log(ink.K * jnp.where(positive, p, 1.0))
+    # x at P = 0: 0**a, which is 1 for a Cross ink with α = 0 (η = (η0 + η∞)/2) and 0 otherwise
+    x_at_zero = jnp.where(exponent == 0, 1.0, 0.0) if cross else 0.0
+    hi = jnp.minimum(tau_rest, tau_max)
+    lo = jnp.minimum(c0, hi)
+
+    def newton_step(tau):
+        x = jnp.where(positive, jnp.exp(exponent * (log_kp - jnp.log(tau))), x_at_zero)
+        # written so that every transcendental result has one user (XLA then fuses the steps)
+        if cross:
+            phi = 1.0 / (1.0 + x)
+            q = (ink.alpha * b) * (1.0 - phi) * phi  # x φ = 1 − φ
+        else:
+            inv = 1.0 / (1.0 + x)
+            phi = jnp.exp((ink.a2 / ink.a1) * jnp.log(inv))
+            q = (ink.a2 * b) * phi * (1.0 - inv)  # x/(1 + x) = 1 − 1/(1 + x)
+        value = tau - c0 - b * phi
+        return value, tau - value * tau / (tau - q)
+
+    tau = hi
+    above = None
+    for n in range(iterations):
+        value, newton = newton_step(tau)
+        if n == 0:
+            above = value < 0  # the root lies above the ceiling τ_max
+        lo = jnp.where(value < 0, tau, lo)
+        hi = jnp.where(value > 0, tau, hi)
+        inside = (newton >= lo) & (newton <= hi)  # always, for a convex g (concave flow curve)
+        tau = jnp.where(inside, newton, 0.5 * (lo + hi))
+    tau_free = jnp.where(above, jnp.broadcast_to(tau_rest, p.shape), tau)
+    tau_clipped = jnp.clip(tau_free, tau_min, tau_max)
+    return p / tau_clipped, tau_clipped, tau_free
+
+
+def _solve_bracketed(ink, shear_measure, rho, tau_min, tau_max, iterations: int):
+    """Safeguarded Newton on g(τ) from the lower end of the bracket, for any ink (``solve_relaxation_time``):
+    each step is kept inside the bracket of the signs seen so far (bisection when the Newton step leaves it);
+    η and dη/dγ̇ by forward-mode differentiation of the ink's viscosity."""
     dtype = shear_measure.dtype
     positive = shear_measure > 0
     p = jnp.where(positive, shear_measure, 0.0)
@@ -331,6 +402,41 @@ def mrt_corrections(lat: Lattice, raw, rho, u, usq, force, uf, rates):
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def mrt_correction_classes(name: str) -> tuple[tuple[int, ...], tuple[tuple[float, ...], ...]]:
+    """Directions grouped by their column of the even non-shear MRT rows: (class of each direction, the
+    coefficients M_ki (k in ``mrt_even_rows``) of each class). D3Q19 has 7 classes (rest, 3 faces, 3 edge
+    planes), D2Q9 3 (rest, axes, diagonals), so Σ_k M_ki a_k takes only that many values per node."""
+    lat = lattice(name)
+    rows = mrt_even_rows(lat)
+    columns = [tuple(float(lat.moment_matrix[k, i]) for k in rows) for i in range(lat.q)]
+    table: list[tuple[float, ...]] = []
+    for col in columns:
+        if col not in table:
+            table.append(col)
+    return tuple(table.index(col) for col in columns), tuple(table)
+
+
+def mrt_direction_corrections(lat: Lattice, corrections, shape):
+    """Σ_k M_ki a_k for every direction i, from ``mrt_corrections``' amplitudes a_k: a list of Q arrays in
+    which the directions of one class (``mrt_correction_classes``) share one array.
+
+    Formed as one small matrix product (classes × rows)·(rows × N) at full precision, for the same reason as
+    the moments (``raw_moments``): XLA does not fuse a dot into its consumers, so the amplitudes and the class
+    sums are computed once per node instead of once in each direction's collision-and-streaming fusion
+    (measured: 1.2–1.3× faster for MRT with a shear-thinning ink and a body force, 64³, ``docs/lbm.md`` §6).
+    """
+    which, table = mrt_correction_classes(lat.name)
+    rows = mrt_even_rows(lat)
+    amplitudes = jnp.stack([jnp.broadcast_to(corrections[k], shape) for k in rows])
+    matrix = jnp.asarray(np.asarray(table, dtype=float), dtype=amplitudes.dtype)
+    flat = amplitudes.reshape(len(rows), -1)
+    per_class = jnp.dot(matrix, flat, precision=jax.lax.Precision.HIGHEST).reshape(
+        (len(table),) + tuple(shape)
+    )
+    return [per_class[c] for c in which]
+
+
 def _g(lat: Lattice, i: int, fs, rho, u, usq, force, uf):
     """g_i = f_i − f_i^eq + S̄_i/2 and S̄_i (None without force) for one direction."""
     wi = float(lat.w[i])
@@ -351,24 +457,49 @@ def _g(lat: Lattice, i: int, fs, rho, u, usq, force, uf):
     return g + 0.5 * src, src
 
 
+def _pair_relaxation(lat: Lattice, i: int, fs, rho, u, usq, force, uf, omega, odd):
+    """ω⁺ g_i⁺ + ω⁻ g_i⁻ and S̄_i for a moving direction i, from the even and odd parts of the pair (i, ī):
+    with cu = c_i·u and cF = c_i·F, f_i^eq± = w_i ρ(1 − u²/(2c_s²) + cu²/(2c_s⁴)) and w_i ρ cu/c_s²,
+    S̄_i⁺ = w_i(cu cF/c_s⁴ − u·F/c_s²) and S̄_i⁻ = w_i cF/c_s² (Krüger et al. 2017 eq. (3.54), Guo et al.
+    2002 eq. (20)), so each part is formed once (the direct form evaluates g_i and g_ī in full)."""
+    wi = float(lat.w[i])
+    opposite = int(lat.opposite[i])
+    cu = c_dot(lat, i, u)
+    even = 0.5 * (fs[i] + fs[opposite]) - (wi * rho) * (
+        1.0 - usq * (0.5 / CS2) + cu * cu * (0.5 / (CS2 * CS2))
+    )
+    odd_part = 0.5 * (fs[i] - fs[opposite]) - (wi * rho) * cu * (1.0 / CS2)
+    src = None
+    if force is not None:
+        cf = c_dot(lat, i, force)
+        src_even = wi * (cu * cf * (1.0 / (CS2 * CS2)) - uf * (1.0 / CS2))
+        src_odd = wi * cf * (1.0 / CS2)
+        even = even + 0.5 * src_even
+        odd_part = odd_part + 0.5 * src_odd
+        src = src_even + src_odd
+    return omega * even + odd * odd_part, src
+
+
 def collide_direction(lat: Lattice, kind: str, i: int, fs, rho, u, usq, force, uf, rates, corrections):
     """Post-collision population f_i* = f_i − Ω_i(g) + S̄_i for one direction i (``collide``), from the
     node's populations and its (materialised) moments: BGK Ω_i = ω g_i; TRT Ω_i = ω⁺ g_i⁺ + ω⁻ g_i⁻; MRT
     Ω_i = TRT + Σ_k M_ki a_k (``mrt_corrections``)."""
-    g, src = _g(lat, i, fs, rho, u, usq, force, uf)
+    if kind not in ("bgk", "trt", "mrt"):
+        raise ValueError(f"collision: unknown kind {kind!r}; valid: 'bgk', 'trt', 'mrt'")
     omega = rates["omega"]
     if kind == "bgk" or i == 0:
+        g, src = _g(lat, i, fs, rho, u, usq, force, uf)
         relax = omega * g
-    elif kind in ("trt", "mrt"):
-        gb, _ = _g(lat, int(lat.opposite[i]), fs, rho, u, usq, force, uf)
-        relax = omega * (0.5 * (g + gb)) + rates["odd"] * (0.5 * (g - gb))
     else:
-        raise ValueError(f"collision: unknown kind {kind!r}; valid: 'bgk', 'trt', 'mrt'")
+        relax, src = _pair_relaxation(lat, i, fs, rho, u, usq, force, uf, omega, rates["odd"])
     if kind == "mrt":
-        for k, a_k in corrections.items():
-            mk = float(lat.moment_matrix[k, i])
-            if mk != 0.0:
-                relax = relax + mk * a_k
+        if isinstance(corrections, list | tuple):  # per direction (``mrt_direction_corrections``)
+            relax = relax + corrections[i]
+        else:
+            for k, a_k in corrections.items():
+                mk = float(lat.moment_matrix[k, i])
+                if mk != 0.0:
+                    relax = relax + mk * a_k
     out = fs[i] - relax
     return out if src is None else out + src
 

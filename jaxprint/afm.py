@@ -532,7 +532,9 @@ def indent(
     axis = (volumes @ centroids[:, :2]) / volumes.sum()
     r_xy = np.hypot(*(points0[surface, :2] - axis).T)
     under = r_xy < rp
-    if not np.any(under):  # a probe narrower than the mesh spacing at the top: it first meets the nearest vertex
+    if not np.any(
+        under
+    ):  # a probe narrower than the mesh spacing at the top: it first meets the nearest vertex
         under = r_xy <= np.min(r_xy)
     lift = np.sqrt(np.clip(rp**2 - r_xy[under] ** 2, 0.0, None))
     first = float(np.max(points0[surface[under], 2] + lift))

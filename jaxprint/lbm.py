@@ -374,6 +374,7 @@ def _local(config: LBMConfig, params: LBMParams, f, force_field, *, need_shear_r
     corrections = None
     if config.collision == "mrt":
         corrections = _col.mrt_corrections(lat, raw_rows, rho, u, usq, force, uf, rates)
+        corrections = _col.mrt_direction_corrections(lat, corrections, rho.shape)
     post = [
         _col.collide_direction(lat, config.collision, i, fs, rho, u, usq, force, uf, rates, corrections)
         for i in range(lat.q)

@@ -18,10 +18,14 @@ import scipy.optimize
 from jaxprint import lbm
 from jaxprint import rheology as R
 from jaxprint._lbm_collision import (
+    _solve_bracketed,
+    _solve_closed_form,
     collide_direction,
     collide_reference,
     guo_source,
+    mrt_correction_classes,
     mrt_corrections,
+    mrt_direction_corrections,
     mrt_even_rows,
     odd_rate,
     raw_moments,
@@ -98,7 +102,9 @@ def _random_state(lat, shape=(4, 3, 2)):
     return jnp.asarray(f), jnp.asarray(force), jnp.asarray(tau)
 
 
-def _fast_collision(lat, kind, f, force, rates):
+def _fast_collision(lat, kind, f, force, rates, per_class=True):
+    """The library's collision (``lbm._local``): MRT corrections summed per direction class by a small dot
+    (``per_class``) or, the direct form, Σ_k M_ki a_k in each direction."""
     fs = [f[i] for i in range(lat.q)]
     rows = mrt_even_rows(lat) if kind == "mrt" else ()
     rho, j, _, raw = raw_moments(lat, f, second=False, rows=rows)
@@ -107,6 +113,8 @@ def _fast_collision(lat, kind, f, force, rates):
     usq = sum(ua * ua for ua in u)
     uf = None if force is None else sum(u[a] * force[a] for a in range(lat.dim))
     corr = mrt_corrections(lat, raw, rho, u, usq, force_l, uf, rates) if kind == "mrt" else None
+    if corr is not None and per_class:
+        corr = mrt_direction_corrections(lat, corr, rho.shape)
     return jnp.stack(
         [collide_direction(lat, kind, i, fs, rho, u, usq, force_l, uf, rates, corr) for i in range(lat.q)]
     )
@@ -145,6 +153,8 @@ def _collision_cases(lat):
                 out[f"{kind}/{forced}/fast"] = _fast_collision(lat, kind, f, fr, rates)
                 # the reference builds Ω = M⁻¹ diag(s) M g literally (dense Q×Q products) from the full g
                 out[f"{kind}/{forced}/reference"] = _reference_collision(lat, kind, f, fr, rates)
+                if kind == "mrt":
+                    out[f"mrt/{forced}/direct"] = _fast_collision(lat, "mrt", f, fr, rates, per_class=False)
         # MRT with every even rate = ω⁺ and odd rate = ω⁻ is TRT; TRT with Λ = (τ − ½)² (ω⁻ = ω⁺) is BGK
         same = {"omega": omega, "odd": odd_rate(tau, (tau - 0.5) ** 2), "bulk": omega, "even_ghost": omega}
         trt_like = {"omega": omega, "odd": odd_rate(tau, 0.25), "bulk": omega, "even_ghost": omega}
@@ -165,6 +175,19 @@ def test_fast_collision_matches_literal_moment_form(lat, kind, forced):
     _, _, out = _collision_cases(lat)
     # float64 round-off of ~100 operations on O(0.1) values
     np.testing.assert_allclose(out[f"{kind}/{forced}/fast"], out[f"{kind}/{forced}/reference"], atol=1e-14)
+    if kind == "mrt":  # the per-direction form of the corrections, too
+        np.testing.assert_allclose(out[f"mrt/{forced}/direct"], out[f"mrt/{forced}/reference"], atol=1e-14)
+
+
+@pytest.mark.parametrize("lat", LATTICES, ids=lambda lat: lat.name)
+def test_mrt_correction_classes_partition_the_even_rows(lat):
+    which, table = mrt_correction_classes(lat.name)
+    # D3Q19: rest, 3 faces, 3 edge planes; D2Q9: rest, axes, diagonals (the even non-shear rows depend only
+    # on c_x², c_y², c_z²)
+    assert len(table) == {"D3Q19": 7, "D2Q9": 3}[lat.name]
+    rows = mrt_even_rows(lat)
+    for i in range(lat.q):
+        assert np.array_equal(lat.moment_matrix[list(rows), i], np.asarray(table[which[i]]))
 
 
 @pytest.mark.parametrize("lat", LATTICES, ids=lambda lat: lat.name)
@@ -295,6 +318,68 @@ def test_default_newton_steps_are_accurate_in_float32():
     # float32 machine epsilon 6e-8; the default 4 Newton steps reach 7e-12 on this strongly thinning ink (η
     # from η0 down to 3e-3 η0) in float64, so float32 round-off (a few ulp) is all that remains
     np.testing.assert_allclose(np.asarray(rate), expected, rtol=1e-6)
+
+
+#: Cross and Carreau–Yasuda inks for the solver comparison (one pytree of stacked parameters per model):
+#: moderate to extreme thinning (α = 0.95, 0.999, 1 with η∞ = 0, α = 1 with η0/η∞ = 3e4 as in the stability
+#: test), α = 0 (Newtonian limit), CY with a2 = 1, a small a1, and a2 > 1 (η∞ > 0: the flow curve is not
+#: concave, so the safeguards of the closed-form Newton are exercised)
+_SWEEP_INKS = {
+    "cross": R.Cross(
+        eta0=np.array([0.3, 1.0, 1.0, 2.0, 2.8, 0.5]),
+        K=np.array([200.0, 2000.0, 1e3, 1e3, 1e4, 10.0]),
+        alpha=np.array([0.8, 0.95, 0.999, 1.0, 1.0, 0.0]),
+        eta_inf=np.array([0.0, 0.0, 0.0, 0.0, 2.8 / 3e4, 0.01]),
+    ),
+    "carreau_yasuda": R.CarreauYasuda(
+        eta0=np.array([0.5, 5.0, 0.5, 1.0]),
+        eta_inf=np.array([1e-3, 0.0, 0.0, 0.05]),
+        K=np.array([300.0, 3000.0, 300.0, 100.0]),
+        a1=np.array([2.0, 2.0, 0.5, 2.0]),
+        a2=np.array([0.9, 1.0, 0.9, 1.2]),
+    ),
+}
+#: (τ_min, τ_max): the default floor with the default ceiling, and no floor with a low ceiling (clipped above)
+_SWEEP_BOUNDS = (np.array([0.52, 0.5]), np.array([10.0, 3.0]))
+
+
+@functools.lru_cache(maxsize=16)
+def _sweep(name, solver, dtype, iterations):
+    """τ of every ink × bound pair on a log-spaced stress sweep P = 1e-9 … 0.3 (ρ ≈ 1 ± 0.02)."""
+    ink = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), _SWEEP_INKS[name])
+    p = jnp.asarray(np.geomspace(1e-9, 0.3, 60), dtype)
+    rho = jnp.asarray(1.0 + 0.02 * np.sin(np.arange(60.0)), dtype)
+    fn = {"closed": _solve_closed_form, "bracketed": _solve_bracketed}[solver]
+
+    def one(ink, tmin, tmax):
+        return fn(ink, p, rho, tmin.astype(dtype), tmax.astype(dtype), iterations)
+
+    over_bounds = jax.vmap(one, in_axes=(None, 0, 0))
+    out = jax.jit(jax.vmap(over_bounds, in_axes=(0, None, None)))(ink, *map(jnp.asarray, _SWEEP_BOUNDS))
+    return tuple(np.asarray(x, dtype=float) for x in out)
+
+
+@pytest.mark.parametrize("name", sorted(_SWEEP_INKS))
+def test_closed_form_relaxation_time_equals_the_bracketed_solver(name):
+    # Cross / Carreau–Yasuda use Newton from the upper end of the bracket with the derivative in closed form
+    # (_solve_closed_form); the bracketed solver (forward-mode derivative, from the lower end) is the previous
+    # algorithm, still used for the other inks. Converged (8 steps, float64) they agree to round-off (measured
+    # ≤ 7e-16) over the whole sweep, including the clipped nodes at the floor and the ceiling.
+    rate, tau, tau_free = _sweep(name, "closed", "float64", 8)
+    rate_b, tau_b, tau_free_b = _sweep(name, "bracketed", "float64", 8)
+    tmin, tmax = (b[None, :, None] for b in _SWEEP_BOUNDS)
+    assert np.any(tau == tmin) and np.any(tau == tmax) and np.any((tau > tmin) & (tau < tmax))
+    np.testing.assert_allclose(tau, tau_b, rtol=2e-15)
+    np.testing.assert_allclose(tau_free, tau_free_b, rtol=2e-15)
+    np.testing.assert_allclose(rate, rate_b, rtol=2e-15)
+    # the default 4 steps in float32 (the lattice Boltzmann default) against the converged float64 root:
+    # within 4 float32 ulps (5e-7) for every Cross ink, 2e-6 for the strongest Carreau–Yasuda thinning
+    # (a2 = 1, η0/η down to 1e-3; measured 1.8e-6), and never worse than the bracketed solver's own 4 steps
+    # (which are off by up to 1e-6 on the α = 1 Cross inks and 6e-3 on that Carreau–Yasuda ink)
+    error = np.abs(_sweep(name, "closed", "float32", 4)[1] / tau - 1).max(axis=(1, 2))
+    error_bracketed = np.abs(_sweep(name, "bracketed", "float32", 4)[1] / tau - 1).max(axis=(1, 2))
+    assert np.all(error <= (5e-7 if name == "cross" else 2e-6)), error
+    assert np.all(error <= np.maximum(error_bracketed, 5e-7)), (error, error_bracketed)
 
 
 def test_relaxation_time_floor_is_the_exact_clipped_solution():
