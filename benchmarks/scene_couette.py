@@ -8,7 +8,8 @@ shear profile and run to γ̇t = 5 (γ̇t = 8 for Ca >= 0.5). Studies:
 * Λ at R = 6, H = 10R, Ca = 0.1 (the steady coupled solution depends on Λ, not on τ separately);
 * resolution R = 4, 6, 8, 10 for Λ = 1/4 (BGK τ = 1's value) and Λ = 9/4 (BGK τ = 2's value), H = 10R;
 * capillary number Ca = 0.05 … 0.5 at R = 6, H = 10R, Λ = 9/4;
-* wall confinement H = 6R, 10R, 15R at R = 6, Λ = 9/4 (pub2 used 15R).
+* wall confinement H = 6R, 10R, 15R at R = 6, Λ = 9/4 (pub2 used 15R);
+* compressibility ν = 0.45, 0.48, 0.49 at R = 6, Λ = 9/4, H = 10R (Roscoe's cell is incompressible).
 
 Reported: the Taylor deformation D and inclination θ against Roscoe theory (`jaxprint.roscoe.steady_shear`,
 viscosity ratio 1: the IBM cell holds the same fluid), the volume ratio, the wall time and the time per step.
@@ -39,7 +40,9 @@ TAU = 2.0
 LAMBDA_LOW, LAMBDA_HIGH = 0.25, 2.25
 
 
-def run_case(radius: float, ca: float = 0.1, magic: float = LAMBDA_HIGH, height: float = 10.0) -> dict:
+def run_case(
+    radius: float, ca: float = 0.1, magic: float = LAMBDA_HIGH, height: float = 10.0, poisson: float = 0.48
+) -> dict:
     width = int(round(height * radius))
     rate = 2.0 * WALL_SPEED / width
     s = sc.Scene(
@@ -50,7 +53,7 @@ def run_case(radius: float, ca: float = 0.1, magic: float = LAMBDA_HIGH, height:
         collision="trt",
         magic=magic,
         kernel="trilinear",
-        cells=(sc.CellSpec(radius=radius, capillary_number=ca, element_size=0.2),),
+        cells=(sc.CellSpec(radius=radius, capillary_number=ca, element_size=0.2, poisson_ratio=poisson),),
     )
     compiled = sc.compile_scene(s)
     strain = 8.0 if ca >= 0.5 else 5.0
@@ -75,6 +78,7 @@ def run_case(radius: float, ca: float = 0.1, magic: float = LAMBDA_HIGH, height:
         "capillary_number": ca,
         "magic": magic,
         "height_over_R": height,
+        "poisson_ratio": poisson,
         "reynolds": rate * radius**2 / ((TAU - 0.5) / 3),
         "grid": list(compiled.config.shape),
         "steps": block * 10,
@@ -97,10 +101,10 @@ def run_case(radius: float, ca: float = 0.1, magic: float = LAMBDA_HIGH, height:
 def measure(quick: bool) -> dict:
     cache: dict[tuple, dict] = {}
 
-    def case(radius, ca=0.1, magic=LAMBDA_HIGH, height=10.0):
-        key = (radius, ca, magic, height)
+    def case(radius, ca=0.1, magic=LAMBDA_HIGH, height=10.0, poisson=0.48):
+        key = (radius, ca, magic, height, poisson)
         if key not in cache:
-            cache[key] = run_case(radius, ca, magic, height)
+            cache[key] = run_case(radius, ca, magic, height, poisson)
         return cache[key]
 
     radii = [4.0] if quick else [4.0, 6.0, 8.0, 10.0]
@@ -108,6 +112,7 @@ def measure(quick: bool) -> dict:
     magic = [] if quick else [case(6.0, magic=m) for m in (LAMBDA_LOW, 1.0, LAMBDA_HIGH, 6.25)]
     sweep = [] if quick else [case(6.0, ca) for ca in (0.05, 0.1, 0.2, 0.3, 0.5)]
     confinement = [] if quick else [case(6.0, height=h) for h in (6.0, 10.0, 15.0)]
+    poisson = [] if quick else [case(6.0, poisson=nu) for nu in (0.45, 0.48, 0.49)]
     return {
         "machine": _common.machine_info(
             (*_common.MACHINE_KEYS, "load_average"), load_average=_common.load_average()
@@ -117,13 +122,15 @@ def measure(quick: bool) -> dict:
         "magic": magic,
         "capillary_sweep": sweep,
         "confinement": confinement,
+        "poisson": poisson,
         "quick": quick,
     }
 
 
 def _row(r: dict) -> str:
     return (
-        f"| {r['radius']:g} | {r['magic']:g} | {r['height_over_R']:g}R | {r['capillary_number']:g} | "
+        f"| {r['radius']:g} | {r['magic']:g} | {r['height_over_R']:g}R | {r.get('poisson_ratio', 0.48):g} | "
+        f"{r['capillary_number']:g} | "
         f"{'×'.join(map(str, r['grid']))} | {r['steps']} | {r['taylor_deformation']:.4f} | "
         f"{r['roscoe_taylor_deformation']:.4f} | {100 * r['relative_error_D']:+.1f} % | {r['inclination_deg']:.2f} | "
         f"{r['roscoe_inclination_deg']:.2f} | {r['error_theta_deg']:+.2f} | {r['volume_ratio']:.4f} | "
@@ -132,9 +139,9 @@ def _row(r: dict) -> str:
 
 
 HEADER = [
-    "| R [Δx] | Λ | H | Ca | grid | steps | D | D Roscoe | D error | θ [deg] | θ Roscoe | θ error [deg] | V/V0 | "
+    "| R [Δx] | Λ | H | ν | Ca | grid | steps | D | D Roscoe | D error | θ [deg] | θ Roscoe | θ error [deg] | V/V0 | "
     "time [s] | ms/step |",
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 ]
 
 
@@ -167,11 +174,12 @@ def markdown(results: dict) -> str:
         ("magic", "Magic parameter (R = 6, Ca = 0.1, H = 10R)"),
         ("capillary_sweep", "Capillary number (R = 6, Λ = 9/4, H = 10R)"),
         ("confinement", "Wall distance (R = 6, Λ = 9/4, Ca = 0.1)"),
+        ("poisson", "Poisson ratio (R = 6, Λ = 9/4, Ca = 0.1, H = 10R)"),
     ]
     for key, title in groups:
         rows = results.get(key) or []
         if rows:
-            lines.append(f"| **{title}** |" + " |" * 14)
+            lines.append(f"| **{title}** |" + " |" * 15)
             lines += [_row(r) for r in rows]
     res = results["resolution"]
     low = [r for r in res if r["magic"] == LAMBDA_LOW]
@@ -206,10 +214,23 @@ def markdown(results: dict) -> str:
         text += (
             f" Wall confinement raises D: {_errors(results['confinement'], 'height_over_R', 'H = {:g}R')}."
         )
+    if results.get("poisson"):
+        rows = results["poisson"]
+        text += f" Compressibility lowers D: {_errors(rows, 'poisson_ratio', 'ν = {:g}')}"
+        if len(rows) >= 2:
+            a, b = rows[-2], rows[-1]
+            slope = (b["relative_error_D"] - a["relative_error_D"]) / (
+                b["poisson_ratio"] - a["poisson_ratio"]
+            )
+            limit = b["relative_error_D"] + slope * (0.5 - b["poisson_ratio"])
+            text += (
+                f"; extrapolated linearly from ν = {a['poisson_ratio']:g} and {b['poisson_ratio']:g} to Roscoe's "
+                f"incompressible cell, {100 * limit:+.1f} %"
+            )
+        text += "."
     text += (
-        " What remains at Λ = 9/4 (a few per cent below Roscoe, independent of R) is not a resolution error; "
-        "candidates are the walls and the periodic images (φ = 1.2 %), the compressibility ν = 0.48 and Roscoe's "
-        "approximations for a neo-Hookean solid."
+        " So what remains at Λ = 9/4 (a few per cent below Roscoe, independent of R) is not a resolution error but "
+        "the model's ν = 0.48, with the walls and the periodic images (φ = 1.2 %) acting the other way."
     )
     lines += ["", text, ""]
     return "\n".join(lines)
