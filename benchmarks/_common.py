@@ -221,3 +221,16 @@ def measure_or_load(args, section: str, measure: Callable[[], dict], markdown: C
         update_markdown(args.markdown, section, text)
     print(text)
     return results
+
+
+def script_main(doc: str, section: str, measure: Callable[[bool], dict], markdown, argv=None) -> int:
+    """The whole ``main`` of a benchmark that needs only the standard options: parse ``argv`` with
+    :func:`standard_arguments` (description: the first line of ``doc``) and run :func:`measure_or_load` with
+    ``measure(quick)``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    standard_arguments(parser)
+    args = parser.parse_args(argv)
+    measure_or_load(args, section, lambda: measure(args.quick), markdown)
+    return 0

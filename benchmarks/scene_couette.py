@@ -20,7 +20,6 @@ Usage: ``.venv/bin/python benchmarks/scene_couette.py [--quick] [--markdown docs
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 
@@ -237,11 +236,7 @@ def markdown(results: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    _common.standard_arguments(parser)
-    args = parser.parse_args(argv)
-    _common.measure_or_load(args, SECTION, lambda: measure(args.quick), markdown)
-    return 0
+    return _common.script_main(__doc__, SECTION, measure, markdown, argv)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,6 @@ cores); ``--quick``: R = 8, the cell-free flow and the centred cell (about 1–2
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 
@@ -790,11 +789,7 @@ def _reading(results: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    _common.standard_arguments(parser)
-    args = parser.parse_args(argv)
-    _common.measure_or_load(args, SECTION, lambda: measure(args.quick), markdown)
-    return 0
+    return _common.script_main(__doc__, SECTION, measure, markdown, argv)
 
 
 if __name__ == "__main__":
