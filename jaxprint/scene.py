@@ -33,6 +33,7 @@ import dataclasses
 import functools
 import math
 import tomllib
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
@@ -552,12 +553,39 @@ def _build_advance(config: lbm.LBMConfig, n_cells: int, kernel: str, surface, cu
     return advance
 
 
+#: Magic parameters Λ for which an immersed-boundary cell's deformation was measured not to depend on the
+#: resolution (benchmarks/scene_couette.py: Λ = 9/4; 1 is within 3 points of it at R = 6). Outside, warn.
+IBM_MAGIC_RANGE = (1.0, 4.0)
+
+
+def _warn_about_magic(scene: Scene) -> None:
+    """Warn when cells are coupled to a Newtonian BGK/TRT fluid at a magic parameter far from 9/4."""
+    if not scene.cells or scene.ink is not None or scene.collision == "mrt":
+        return
+    if scene.collision == "bgk":
+        magic = (scene.relaxation_time - 0.5) ** 2
+    else:
+        magic = 0.25 if scene.magic is None else scene.magic
+    low, high = IBM_MAGIC_RANGE
+    if not low <= magic <= high:
+        warnings.warn(
+            f"Scene: cells coupled with collision = {scene.collision!r} at magic parameter Λ = {magic:.3g}; at a "
+            "few lattice spacings per cell radius the immersed-boundary cell's deformation depends on Λ "
+            "(Couette cell at R = 6: +10 % from Roscoe at Λ = 1/4 = BGK τ = 1, −21 % at Λ = 25/4, against −5.5 % "
+            "at Λ = 9/4, where it does not depend on R; docs/scenes.md 'Accuracy'). Use collision = 'trt' with "
+            "magic = 2.25.",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
 def compile_scene(scene: Scene) -> CompiledScene:
     """Build the LB configuration, the cell meshes and materials, and the jitted coupled step of ``scene``.
 
     Raises ``ValueError`` for inconsistent scenes (cells outside the fluid, overlapping cells, a Couette
     wall speed above 0.1 (Mach > 0.17), relaxation times outside (½, 10]).
     """
+    _warn_about_magic(scene)
     geometry = _geometry(scene)
     ink = _ink(scene)
     flow_axis = 0 if scene.geometry in ("couette", "box") else 2

@@ -230,3 +230,17 @@ def test_trt_magic_reaches_the_lattice():
     np.testing.assert_allclose(runs["trt_same"].positions, runs["bgk"].positions, atol=1e-6 * wall)
     np.testing.assert_allclose(runs["trt_same"].f, runs["bgk"].f, atol=1e-6)
     assert float(jnp.max(jnp.abs(runs["trt_other"].f - runs["bgk"].f))) > 1e-5
+
+
+def test_cells_at_a_magic_parameter_far_from_nine_quarters_warn():
+    """BGK τ = 1 (Λ = 1/4) with a cell over-deforms it (docs/scenes.md "Accuracy"): compile_scene says so and
+    names the remedy; TRT with Λ = 9/4, a cell-free scene, or BGK τ = 2 (Λ = 9/4) stay silent."""
+    import warnings
+
+    with pytest.warns(UserWarning, match="magic = 2.25"):
+        sc.compile_scene(sc.Scene(**TINY_COUETTE, cells=(TINY_CELL,)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        sc.compile_scene(sc.Scene(**TINY_COUETTE, cells=(TINY_CELL,), collision="trt", magic=2.25))
+        sc.compile_scene(sc.Scene(**TINY_COUETTE, cells=(TINY_CELL,), relaxation_time=2.0))
+        sc.compile_scene(sc.Scene(**TINY_COUETTE))
