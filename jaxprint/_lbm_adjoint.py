@@ -48,16 +48,6 @@ def _identity_diagnostics(dtype) -> lbm.StepDiagnostics:
     return lbm.StepDiagnostics(jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype), jnp.zeros((), dtype))
 
 
-def _merge(a: lbm.StepDiagnostics | None, b: lbm.StepDiagnostics | None) -> lbm.StepDiagnostics | None:
-    if a is None:
-        return None
-    return lbm.StepDiagnostics(
-        jnp.minimum(a.min_relaxation_time, b.min_relaxation_time),
-        jnp.maximum(a.clipped_fraction, b.clipped_fraction),
-        jnp.maximum(a.max_speed, b.max_speed),
-    )
-
-
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4))
 def _compiled(
     config: lbm.LBMConfig,
@@ -81,7 +71,7 @@ def _compiled(
         def body(c, _):
             f, info = c
             f, d = one(f)
-            return (f, _merge(info, d)), None
+            return (f, lbm.merge_diagnostics(info, d)), None
 
         carry, _ = jax.lax.scan(body, carry, None, length=length)
         return carry

@@ -203,16 +203,6 @@ def _local_step(config: lbm.LBMConfig, axis: int, recipe, n_devices: int, n_flui
     return step
 
 
-def _merge(a, b):
-    if a is None:
-        return None
-    return lbm.StepDiagnostics(
-        jnp.minimum(a.min_relaxation_time, b.min_relaxation_time),
-        jnp.maximum(a.clipped_fraction, b.clipped_fraction),
-        jnp.maximum(a.max_speed, b.max_speed),
-    )
-
-
 @functools.lru_cache(maxsize=16)
 def _compiled(config: lbm.LBMConfig, num_steps: int, devices: tuple, axis: int):
     lat = config.lattice_constants
@@ -238,7 +228,7 @@ def _compiled(config: lbm.LBMConfig, num_steps: int, devices: tuple, axis: int):
         def body(carry, _):
             f, info = carry
             f, d = step(f, params, force_field, masks, fluid)
-            return (f, _merge(info, d)), None
+            return (f, lbm.merge_diagnostics(info, d)), None
 
         if num_steps > 1:
             (f, info), _ = jax.lax.scan(body, (f, info), None, length=num_steps - 1)

@@ -107,20 +107,10 @@ def describe(config: lbm.LBMConfig, params: lbm.LBMParams, force_field=None) -> 
     return out
 
 
-def _merge(a, b):
-    if a is None:
-        return b
-    return lbm.StepDiagnostics(
-        jnp.minimum(a.min_relaxation_time, b.min_relaxation_time),
-        jnp.maximum(a.clipped_fraction, b.clipped_fraction),
-        jnp.maximum(a.max_speed, b.max_speed),
-    )
-
-
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _advance(config: lbm.LBMConfig, n: int, speed_limit: float | None, state: LBMState, params, force_field):
     f, info = lbm.run(config, state.f, params, n, force_field=force_field)
-    info = _merge(state.diagnostics, info) if config.diagnostics else None
+    info = lbm.merge_diagnostics(state.diagnostics, info) if config.diagnostics else None
     rho, u = lbm.macroscopic(f, _total_force(config, params, force_field, f.dtype))
     usq = jnp.sum(u * u, axis=0)
     bad = ~(rho > 0)

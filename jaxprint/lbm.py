@@ -73,6 +73,7 @@ __all__ = [
     "LBMConfig",
     "LBMParams",
     "StepDiagnostics",
+    "merge_diagnostics",
     "Observables",
     "DEFAULT_RELAXATION_TIME_MIN",
     "DEFAULT_RELAXATION_TIME_MAX",
@@ -450,7 +451,11 @@ def make_step(config: LBMConfig):
     return _jitted_step(config)
 
 
-def _merge(a: StepDiagnostics, b: StepDiagnostics) -> StepDiagnostics:
+def merge_diagnostics(a: StepDiagnostics | None, b: StepDiagnostics | None) -> StepDiagnostics | None:
+    """The reduction of two ``StepDiagnostics`` over steps (or slabs): min τ, max clipped fraction, max speed;
+    ``a`` = None (nothing accumulated yet, or diagnostics off) gives ``b``."""
+    if a is None:
+        return b
     return StepDiagnostics(
         jnp.minimum(a.min_relaxation_time, b.min_relaxation_time),
         jnp.maximum(a.clipped_fraction, b.clipped_fraction),
@@ -470,7 +475,7 @@ def _run_compiled(config: LBMConfig, num_steps: int, f, params, force_field):
         f, info = carry
         f, d = step(f, params, force_field)
         if info is not None:
-            info = _merge(info, d)
+            info = merge_diagnostics(info, d)
         return (f, info), None
 
     (f, info), _ = jax.lax.scan(body, (f, info), None, length=num_steps)
@@ -534,27 +539,26 @@ def _force_list(force, dim):
     return [force[a] for a in range(dim)]
 
 
-def macroscopic(f, force=None) -> tuple[jax.Array, jax.Array]:
-    """(ρ, u) with the Guo velocity u = (Σ c_i f_i + F/2)/ρ (Guo et al. 2002 eq. (19)); ``force`` is the
-    total force density, (D,) or (D, grid), or None."""
+def _moments(f, force):
+    """(lattice, populations list, ρ, force as a per-axis list broadcast to the grid or None, Guo velocity u)."""
     lat = lattice_for_populations(f.shape[0])
     fs = [f[i] for i in range(lat.q)]
     rho, j = _col.density_and_momentum(lat, fs)
     force = _force_list(None if force is None else jnp.asarray(force, f.dtype), lat.dim)
     if force is not None:
         force = [jnp.broadcast_to(fa, rho.shape) for fa in force]
-    u = _col.velocity(rho, j, force)
+    return lat, fs, rho, force, _col.velocity(rho, j, force)
+
+
+def macroscopic(f, force=None) -> tuple[jax.Array, jax.Array]:
+    """(ρ, u) with the Guo velocity u = (Σ c_i f_i + F/2)/ρ (Guo et al. 2002 eq. (19)); ``force`` is the
+    total force density, (D,) or (D, grid), or None."""
+    _, _, rho, _, u = _moments(f, force)
     return rho, jnp.stack(u)
 
 
 def _half_force_nonequilibrium(f, force):
-    lat = lattice_for_populations(f.shape[0])
-    fs = [f[i] for i in range(lat.q)]
-    rho, j = _col.density_and_momentum(lat, fs)
-    force = _force_list(None if force is None else jnp.asarray(force, f.dtype), lat.dim)
-    if force is not None:
-        force = [jnp.broadcast_to(fa, rho.shape) for fa in force]
-    u = _col.velocity(rho, j, force)
+    lat, fs, rho, force, u = _moments(f, force)
     feq = _col.equilibrium_list(lat, rho, u)
     gs = [fi - fe for fi, fe in zip(fs, feq, strict=True)]
     if force is not None:
