@@ -63,7 +63,7 @@ FIT_OPTIONS = {
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``jaxprint assess`` on the ``jaxprint`` sub-command action ``subparsers``."""
     from ._cli_fit import MODEL_CHOICES
-    from .cli import INK_PARAMETERS
+    from .cli import add_flow_options, add_ink_parameter_options
 
     parser = subparsers.add_parser(
         "assess",
@@ -91,9 +91,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     ink.add_argument(
         "--viscosity-csv", metavar="FILE", help="measured viscosities (CSV, as for 'jaxprint pipe')"
     )
-    for name, unit in INK_PARAMETERS.items():
-        shown = {"": "-", "Pa*s": "Pa s", "Pa*s^n": "Pa s^n"}.get(unit, unit)
-        ink.add_argument(f"--{name.replace('_', '-')}", dest=name, metavar="VALUE", help=f"[{shown}]")
+    add_ink_parameter_options(ink)
 
     fit = parser.add_argument_group(
         "ink fit to capillary data (as 'jaxprint fit capillary'; replaces the ink)"
@@ -114,22 +112,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     fit.add_argument("--capillary-length", metavar="LENGTH", help="its length (default: --length)")
     fit.add_argument("--density", metavar="DENSITY", help="ink density for mass flow rates, e.g. '1 g/mL'")
 
-    needle = parser.add_argument_group("printing needle (one of --radius, --diameter, --gauge)")
-    sizes = needle.add_mutually_exclusive_group()
-    sizes.add_argument("--radius", metavar="LENGTH", help="inner radius A, e.g. 275.5um")
-    sizes.add_argument("--diameter", metavar="LENGTH", help="inner diameter 2A")
-    sizes.add_argument("--gauge", metavar="G", help="needle gauge 14..34 (nominal inner diameter)")
-    needle.add_argument("--length", metavar="LENGTH", help="needle length L (needed by --pressure)")
-    drive = parser.add_argument_group("drive (one of)")
-    drives = drive.add_mutually_exclusive_group()
-    drives.add_argument("--pressure", metavar="PRESSURE", help="pressure drop across the needle, e.g. 100kPa")
-    drives.add_argument("--pressure-gradient", metavar="G", help="G = dp/dz < 0 [Pa/m]")
-    drives.add_argument("--flow-rate", metavar="Q", help="volumetric flow rate, e.g. '141 uL/h'")
-    solver = parser.add_argument_group("solver")
-    solver.add_argument("--method", choices=("exact", "piecewise"), help="pipe solver (default exact)")
-    solver.add_argument(
-        "--intervals", type=int, metavar="N", help="piecewise method: intervals (default 100)"
-    )
+    add_flow_options(parser, "printing needle")
 
     cells = parser.add_argument_group("cells (survival threshold and Roscoe mechanics)")
     cells.add_argument(

@@ -91,6 +91,49 @@ class _Parser(argparse.ArgumentParser):
 # =========================================================================================== the parser
 
 
+def add_ink_parameter_options(group) -> None:
+    """The ink-parameter options (--eta, --m, --n, --eta0, --K, --alpha, ...) of ``jaxprint pipe`` and
+    ``jaxprint assess``, on an argument group."""
+    for name, unit in INK_PARAMETERS.items():
+        shown = {"": "-", "Pa*s": "Pa s", "Pa*s^n": "Pa s^n"}.get(unit, unit)
+        group.add_argument(f"--{name.replace('_', '-')}", dest=name, metavar="VALUE", help=f"[{shown}]")
+
+
+def add_flow_options(parser, needle_title: str = "needle") -> None:
+    """The needle (--radius | --diameter | --gauge, --length), drive (--pressure | --pressure-gradient |
+    --flow-rate) and solver (--method, --intervals) options shared by ``jaxprint pipe`` and
+    ``jaxprint assess``."""
+    needle = parser.add_argument_group(f"{needle_title} (one of --radius, --diameter, --gauge)")
+    size = needle.add_mutually_exclusive_group()
+    size.add_argument("--radius", metavar="LENGTH", help="inner radius A, e.g. 275.5um")
+    size.add_argument("--diameter", metavar="LENGTH", help="inner diameter 2A, e.g. 551um")
+    size.add_argument(
+        "--gauge",
+        metavar="G",
+        help="needle gauge 14..34 (nominal inner diameter of precision "
+        "dispensing tips, e.g. 21 -> 0.51 mm; measure your needle: it may differ)",
+    )
+    needle.add_argument(
+        "--length", metavar="LENGTH", help="needle length L, e.g. 28mm (needed by --pressure)"
+    )
+
+    drive = parser.add_argument_group("drive (one of)")
+    drives = drive.add_mutually_exclusive_group()
+    drives.add_argument("--pressure", metavar="PRESSURE", help="pressure drop across the needle, e.g. 100kPa")
+    drives.add_argument("--pressure-gradient", metavar="G", help="G = dp/dz < 0 [Pa/m], e.g. -3.5e6")
+    drives.add_argument("--flow-rate", metavar="Q", help="volumetric flow rate, e.g. 1e-9, '141 uL/h'")
+
+    solver = parser.add_argument_group("solver")
+    solver.add_argument(
+        "--method",
+        choices=("exact", "piecewise"),
+        help="exact (default) or piecewise (the thesis's piecewise power-law algorithm)",
+    )
+    solver.add_argument(
+        "--intervals", type=int, metavar="N", help="piecewise method: power-law intervals (default 100)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxprint`` command."""
     parser = _Parser(
@@ -127,39 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="measured viscosities: CSV with a header naming "
         "shear_rate [1/s] and viscosity [Pa s] columns (units in brackets are converted)",
     )
-    for name, unit in INK_PARAMETERS.items():
-        shown = {"": "-", "Pa*s": "Pa s", "Pa*s^n": "Pa s^n"}.get(unit, unit)
-        ink.add_argument(f"--{name.replace('_', '-')}", dest=name, metavar="VALUE", help=f"[{shown}]")
+    add_ink_parameter_options(ink)
 
-    needle = pipe_command.add_argument_group("needle (one of --radius, --diameter, --gauge)")
-    size = needle.add_mutually_exclusive_group()
-    size.add_argument("--radius", metavar="LENGTH", help="inner radius A, e.g. 275.5um")
-    size.add_argument("--diameter", metavar="LENGTH", help="inner diameter 2A, e.g. 551um")
-    size.add_argument(
-        "--gauge",
-        metavar="G",
-        help="needle gauge 14..34 (nominal inner diameter of precision "
-        "dispensing tips, e.g. 21 -> 0.51 mm; measure your needle: it may differ)",
-    )
-    needle.add_argument(
-        "--length", metavar="LENGTH", help="needle length L, e.g. 28mm (needed by --pressure)"
-    )
-
-    drive = pipe_command.add_argument_group("drive (one of)")
-    drives = drive.add_mutually_exclusive_group()
-    drives.add_argument("--pressure", metavar="PRESSURE", help="pressure drop across the needle, e.g. 100kPa")
-    drives.add_argument("--pressure-gradient", metavar="G", help="G = dp/dz < 0 [Pa/m], e.g. -3.5e6")
-    drives.add_argument("--flow-rate", metavar="Q", help="volumetric flow rate, e.g. 1e-9, '141 uL/h'")
-
-    solver = pipe_command.add_argument_group("solver")
-    solver.add_argument(
-        "--method",
-        choices=("exact", "piecewise"),
-        help="exact (default) or piecewise (the thesis's piecewise power-law algorithm)",
-    )
-    solver.add_argument(
-        "--intervals", type=int, metavar="N", help="piecewise method: power-law intervals (default 100)"
-    )
+    add_flow_options(pipe_command, "needle")
 
     output = pipe_command.add_argument_group("output")
     output.add_argument(
