@@ -565,7 +565,8 @@ def _warn_about_magic(scene: Scene) -> None:
     if scene.collision == "bgk":
         magic = (scene.relaxation_time - 0.5) ** 2
     else:
-        magic = 0.25 if scene.magic is None else scene.magic
+        default = next(f.default for f in dataclasses.fields(lbm.LBMParams) if f.name == "magic")
+        magic = default if scene.magic is None else scene.magic
     low, high = IBM_MAGIC_RANGE
     if not low <= magic <= high:
         warnings.warn(
