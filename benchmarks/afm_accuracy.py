@@ -37,7 +37,8 @@ import _common  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.optimize  # noqa: E402
 
-from jaxprint import _afm_solver, afm, hyperelastic, mesh  # noqa: E402
+from jaxprint._afm import solver as _afm_solver
+from jaxprint import afm, hyperelastic, mesh  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 LIBRARY_SOURCE_SHA256 = _common.source_hashes((afm, _afm_solver, hyperelastic, mesh))

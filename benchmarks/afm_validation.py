@@ -29,7 +29,8 @@ jax.config.update("jax_enable_x64", True)
 import _common  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxprint import _afm_master, afm, hyperelastic, mesh  # noqa: E402
+from jaxprint._afm import master as _afm_master
+from jaxprint import afm, hyperelastic, mesh  # noqa: E402
 from jaxprint.fit import afm as fit_afm  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

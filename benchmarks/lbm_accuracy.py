@@ -52,7 +52,7 @@ from jaxprint.rheology import Cross
 
 REPO = Path(__file__).resolve().parents[1]
 LIBRARY_SOURCE_SHA256 = _common.source_hashes(
-    (lbm, pipe, *(sys.modules[name] for name in sorted(sys.modules) if name.startswith("jaxprint._lbm_")))
+    (lbm, pipe, *(sys.modules[name] for name in sorted(sys.modules) if name.startswith("jaxprint._lbm.")))
 )
 DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "lbm_accuracy.json"
 DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "lbm_accuracy_quick.json"

@@ -58,7 +58,7 @@ from jaxprint.rheology import Cross
 
 REPO = Path(__file__).resolve().parents[1]
 LIBRARY_SOURCE_SHA256 = _common.source_hashes(
-    (lbm, *(sys.modules[name] for name in sorted(sys.modules) if name.startswith("jaxprint._lbm_")))
+    (lbm, *(sys.modules[name] for name in sorted(sys.modules) if name.startswith("jaxprint._lbm.")))
 )
 DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "lbm_throughput.json"
 DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "lbm_throughput_quick.json"
@@ -387,7 +387,7 @@ def _table_cases(quick: bool) -> list[Case]:
 
 def _sharded_rows(size: int, rounds: int) -> list[dict]:
     """With several devices: the halo and GSPMD sharded runs next to the single-device run."""
-    from jaxprint import _lbm_parallel as par
+    from jaxprint._lbm import parallel as par
 
     devices = jax.devices()
     if len(devices) < 2 or size % len(devices):

@@ -64,9 +64,9 @@ REPO = Path(__file__).resolve().parents[1]
 LIBRARY_SOURCE_SHA256 = _common.source_hashes(
     (
         roscoe,
-        sys.modules["jaxprint._roscoe_shear"],
-        sys.modules["jaxprint._jeffery_integrals"],
-        sys.modules["jaxprint._roscoe_stress"],
+        sys.modules["jaxprint._roscoe.shear"],
+        sys.modules["jaxprint._roscoe.jeffery"],
+        sys.modules["jaxprint._roscoe.stress"],
     )
 )
 DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "roscoe_accuracy.json"

@@ -1,5 +1,5 @@
 """``python -m jaxprint``: the same as the ``jaxprint`` command."""
 
-from .cli import main
+from .cli.main import main
 
 raise SystemExit(main())

@@ -9,7 +9,7 @@ a fixed, frictionless bottom plate. It is either
 
 Each point of the curve is a quasi-static equilibrium (the c_F → 0 limit of the thesis's overdamped relaxation,
 spec §4.4): the minimum of the elastic energy W = Σ V0 U(F) under hard frictionless plate contact, solved by a
-projected Newton method with the exact Hessian and a sparse direct solver (:mod:`jaxprint._afm_solver`;
+projected Newton method with the exact Hessian and a sparse direct solver (:mod:`jaxprint._afm.solver`;
 ``docs/afm.md`` has the method, the measurements behind the choice, and the accuracy).
 
 Definitions (spec §3.2, pub2 L9359): the deformation is ``δ = (2R − gap)/(2R)`` with 2R the undeformed height
@@ -38,8 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _afm_solver as _solver
 from . import hyperelastic
+from ._afm import solver as _solver
 from ._numerics import check_value, warn_if_float32
 from .mesh import TetMesh, reference_geometry
 

@@ -14,7 +14,7 @@ their gradients come from JAX autodiff. Two ready-made studies:
   above a minimum (shape fidelity of the printed strand).
 
 and the generic solver :func:`minimize` with its brute-force check :func:`grid_search` (implemented in the
-private :mod:`jaxprint._design_solver`).
+private :mod:`jaxprint._design.solver`).
 
 Method (``docs/design.md``):
 
@@ -50,7 +50,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._design_solver import (
+from ._design.solver import (
     STATUS_CONVERGED,
     STATUS_MAX_ITERATIONS,
     STATUS_MESSAGES,

@@ -28,9 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _lbm_collision as _col
-from ._lbm_boundaries import LinkTables, link_tables, stream
-from ._lbm_geometry import (
+from ._lbm import collision as _col
+from ._lbm.boundaries import LinkTables, link_tables, stream
+from ._lbm.geometry import (
     FLUID,
     FREE_SLIP,
     PRESSURE,
@@ -45,9 +45,9 @@ from ._lbm_geometry import (
     nozzle_exit,
     pipe,
 )
-from ._lbm_lattice import CS2, D2Q9, D3Q19, Lattice, lattice, lattice_for_dimension, lattice_for_populations
-from ._lbm_lattice import equilibrium as _equilibrium
-from ._lbm_units import LatticeUnits, UnitsReport
+from ._lbm.lattice import CS2, D2Q9, D3Q19, Lattice, lattice, lattice_for_dimension, lattice_for_populations
+from ._lbm.lattice import equilibrium as _equilibrium
+from ._lbm.units import LatticeUnits, UnitsReport
 from .rheology import AbstractInk
 
 __all__ = [

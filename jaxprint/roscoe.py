@@ -35,7 +35,7 @@ two or many roots for w < 1); (3.45) cross terms 2w(1 − w) and 2σ_vM²/µ²; 
 a_minor = α2 = 1/a; Roscoe's eq. (19) lacks a factor 8 (the "4" in (A.30)); vorticity sign of (A.1)/(A.2).
 Found in this implementation: the inclination (A.107) is tan²θ = (α2/α1)²(1 + y)/(1 − y) with y = (1 − φ)(g2 −
 g1)/2, and for φ > 1 steady states exist for every Ca (θ → 0 while the shape saturates), not only below
-Ca ≈ 0.35 as ``roscoe.md`` §4.1 reads for φ = 5 (see :mod:`jaxprint._roscoe_shear`).
+Ca ≈ 0.35 as ``roscoe.md`` §4.1 reads for φ = 5 (see :mod:`jaxprint._roscoe.shear`).
 
 Accuracy-critical: needs float64 (``jax_enable_x64``); the entry points warn in float32.
 """
@@ -47,18 +47,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _roscoe_shear as _shear
-from ._jeffery_integrals import DUPLICATION_STEPS, carlson_rd, jeffery_integrals
 from ._numerics import check_value, is_concrete, warn_if_float32
-from ._roscoe_elongation import ElongationState, elongation_limit, steady_elongation
-from ._roscoe_nozzle import (
+from ._roscoe import shear as _shear
+from ._roscoe.elongation import ElongationState, elongation_limit, steady_elongation
+from ._roscoe.jeffery import DUPLICATION_STEPS, carlson_rd, jeffery_integrals
+from ._roscoe.nozzle import (
     NozzleExitEstimate,
     NozzleShearProfile,
     exit_elongation,
     maximum_cell_stress,
     nozzle_shear_profile,
 )
-from ._roscoe_shear import (
+from ._roscoe.shear import (
     STATUS_CONVERGED,
     STATUS_NO_STEADY_STATE,
     STATUS_OUTSIDE_FAMILY,
@@ -66,7 +66,7 @@ from ._roscoe_shear import (
     _padded,
     _unpad,
 )
-from ._roscoe_stress import (
+from ._roscoe.stress import (
     _differences_from_logs,
     _von_mises_from_differences,
     elastic_stresses,
@@ -369,7 +369,7 @@ def steady_shear(
             input has no steady state; with ``throw=False`` read ``status``/``converged`` (outputs are NaN there).
 
     The three inputs broadcast; each point is solved independently (continuation from the linear theory,
-    ``jaxprint._roscoe_shear``). Below Ca = 1e-10 the linear theory is used. Jittable, vmappable,
+    ``jaxprint._roscoe.shear``). Below Ca = 1e-10 the linear theory is used. Jittable, vmappable,
     differentiable in Ca, w and φ (implicit differentiation). For many Ca at one w, :func:`steady_shear_curve`
     is about ten times faster (docs/benchmarks.md). Needs float64.
     """

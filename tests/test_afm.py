@@ -125,7 +125,7 @@ def test_assembled_hessian_against_autodiff_hvp_and_lu():
     # round-off; the projected-Newton blocks are positive semi-definite; the LU solves the anchored system
     import scipy.sparse as sp
 
-    from jaxprint import _afm_solver as solver
+    from jaxprint._afm import solver
 
     cell = mesh.default_sphere(0.3)
     geometry = mesh.reference_geometry(cell)

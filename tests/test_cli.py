@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from jaxprint import cli, io, pipe, rheology
+from jaxprint.cli import pipe as pipe_command
 from jaxprint.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-FIELDS = [name for name, _ in cli.SOLUTION_FIELDS]
+FIELDS = [name for name, _ in pipe_command.SOLUTION_FIELDS]
 CROSS = ["--model", "cross", "--eta0", "6.8", "--K", "0.0358", "--alpha", "0.78"]
 NEEDLE = ["--radius", "275.5um", "--length", "28mm"]
 
@@ -110,7 +111,7 @@ def test_summary_table(capsys):
     assert main(["pipe", *CROSS, *NEEDLE, "--pressure", "100kPa"]) == 0
     out = capsys.readouterr().out
     assert "Cross ink" in out and "quantity" in out
-    for name, unit in cli.SOLUTION_FIELDS:
+    for name, unit in pipe_command.SOLUTION_FIELDS:
         line = next(line for line in out.splitlines() if line.startswith(name + " "))
         assert line.rstrip().endswith(unit)
     assert "pressure_drop" in out
@@ -124,7 +125,7 @@ def test_plot_and_csv_written_and_refused_without_force(capsys, tmp_path):
     header = table.read_text().splitlines()[0].split(",")
     assert header == ["r [m]", "velocity [m/s]", "shear_rate [1/s]", "viscosity [Pa s]", "shear_stress [Pa]"]
     data = np.loadtxt(table, delimiter=",", skiprows=1)
-    assert data.shape == (cli.DEFAULT_POINTS, 5)
+    assert data.shape == (pipe_command.DEFAULT_POINTS, 5)
     assert data[0, 0] == 0.0 and data[-1, 0] == 275.5e-6
     solution = pipe.solve(_cross(), 275.5e-6, pressure_drop=1e5, length=28e-3)
     # the profiles end at the solution's integral values (tolerances: quadrature of u(r) vs the fields')
@@ -142,7 +143,7 @@ def test_plot_and_csv_written_and_refused_without_force(capsys, tmp_path):
     assert (plot.stat().st_mtime_ns, table.read_text()) == before
     table.write_text("stale")
     assert main([*argv, "--force"]) == 0
-    assert len(table.read_text().splitlines()) == cli.DEFAULT_POINTS + 1
+    assert len(table.read_text().splitlines()) == pipe_command.DEFAULT_POINTS + 1
 
 
 @pytest.fixture
@@ -337,7 +338,8 @@ def test_example_job_reproduces_pub1_fig7(capsys):
 
 
 def test_demo_report_without_printing_functions(monkeypatch):
-    from jaxprint import _demo, printing
+    from jaxprint.cli import demo as _demo
+    from jaxprint import printing
 
     monkeypatch.delattr(printing, "survival_gaussian", raising=False)
     lines = _demo._cell_lines(None, None, {})

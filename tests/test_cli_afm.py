@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from jaxprint import _afm_master
+from jaxprint._afm import master as _afm_master
 from jaxprint.cli import main
 from jaxprint.fit import afm as fit_afm
 

@@ -1,4 +1,4 @@
-"""AFM fits (jaxprint.fit.afm) and the cached master curves (jaxprint._afm_master).
+"""AFM fits (jaxprint.fit.afm) and the cached master curves (jaxprint._afm.master).
 
 The cached table is the h = 0.15 (6039-tetrahedron) sphere of spec §9.5, so it is also the check of the full
 simulation against the spec's reference table (the runs behind it are jaxprint.afm.compress).
@@ -10,7 +10,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxprint import _afm_master, afm, mesh
+from jaxprint._afm import master as _afm_master
+from jaxprint import afm, mesh
 from jaxprint.fit import afm as fit_afm
 
 NU = 0.48

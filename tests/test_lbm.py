@@ -17,7 +17,7 @@ import scipy.optimize
 
 from jaxprint import lbm
 from jaxprint import rheology as R
-from jaxprint._lbm_collision import (
+from jaxprint._lbm.collision import (
     _solve_bracketed,
     _solve_closed_form,
     collide_direction,
@@ -31,7 +31,7 @@ from jaxprint._lbm_collision import (
     raw_moments,
     solve_relaxation_time,
 )
-from jaxprint._lbm_lattice import D2Q9, D3Q19, equilibrium
+from jaxprint._lbm.lattice import D2Q9, D3Q19, equilibrium
 
 LATTICES = [D3Q19, D2Q9]
 RNG = np.random.default_rng(20240611)

@@ -1,4 +1,4 @@
-"""Checkpointed lattice Boltzmann runs (``jaxprint._lbm_run``): HDF5 checkpoints, bit-exact resume, at most one
+"""Checkpointed lattice Boltzmann runs (``jaxprint._lbm.run``): HDF5 checkpoints, bit-exact resume, at most one
 interval lost, and blow-ups stopped with the step, node and population where they appear."""
 
 import math
@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprint import _lbm_run as lr
+from jaxprint._lbm import run as lr
 from jaxprint import lbm, runner
 
 # One small float32 configuration for every test (each compiled block length is shared between the tests):

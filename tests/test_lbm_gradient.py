@@ -1,4 +1,4 @@
-"""Gradients through lattice Boltzmann runs (``jaxprint._lbm_adjoint``): checkpointed reverse mode against
+"""Gradients through lattice Boltzmann runs (``jaxprint._lbm.adjoint``): checkpointed reverse mode against
 central finite differences in float64, forward values equal to ``lbm.run``, and memory that stays bounded."""
 
 import jax
@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprint import _lbm_adjoint as adj
+from jaxprint._lbm import adjoint as adj
 from jaxprint import lbm
 from jaxprint.rheology import Cross
 

@@ -1,4 +1,4 @@
-"""One simulation on several devices (``jaxprint._lbm_parallel.sharded_run``) equals the single-device run.
+"""One simulation on several devices (``jaxprint._lbm.parallel.sharded_run``) equals the single-device run.
 
 Several CPU devices exist only if ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` is set before JAX is
 imported, so the sharded runs happen in a subprocess (4 virtual devices) that prints its results as JSON.
@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxprint import _lbm_parallel as par
+from jaxprint._lbm import parallel as par
 from jaxprint import lbm
 
 # The nozzle exit (pub3): a velocity inlet, a no-slip nozzle, a free-slip strand (specular edge links) and a
@@ -29,7 +29,7 @@ SCRIPT = textwrap.dedent(
     import json
     import jax, jax.numpy as jnp, numpy as np
     from jaxprint import lbm
-    from jaxprint import _lbm_parallel as par
+    from jaxprint._lbm import parallel as par
     from jaxprint.rheology import Cross
 
     geometry = lbm.nozzle_exit(3.0, 3, 3, axis=2)

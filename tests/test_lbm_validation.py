@@ -19,7 +19,7 @@ import pytest
 
 from jaxprint import lbm, pipe
 from jaxprint import rheology as R
-from jaxprint._lbm_geometry import Cylinder
+from jaxprint._lbm.geometry import Cylinder
 
 
 def _run_to_steady(cfg, params, steps, f=None, check_block=None):

@@ -18,8 +18,9 @@ import pytest
 from scipy.optimize import brentq
 from scipy.special import elliprd
 
-from jaxprint import _cli_roscoe, pipe, rheology, roscoe
-from jaxprint import _roscoe_shear as shear_internals
+from jaxprint.cli import roscoe as _cli_roscoe
+from jaxprint import pipe, rheology, roscoe
+from jaxprint._roscoe import shear as shear_internals
 
 SQRT3 = np.sqrt(3.0)
 

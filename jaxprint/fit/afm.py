@@ -2,7 +2,7 @@
 
 Model (pub2 §4.3, spec §9.5): for parallel-plate compression of a sphere of radius R the force is exactly
 ``F = E R² f_{w,ν}(δ)`` with δ = (2R − gap)/(2R). The dimensionless master curves f are simulated once
-(:mod:`jaxprint._afm_master`, cached in ``jaxprint/data/afm_master_curves.npz``) and interpolated smoothly in
+(:mod:`jaxprint._afm.master`, cached in ``jaxprint/data/afm_master_curves.npz``) and interpolated smoothly in
 δ, w and ν, so a fit costs milliseconds while the full simulation (:func:`jaxprint.afm.compress`) stays the
 reference. Fitted: E (log transform), w (logit over the table's w range, (0.25, 1) for the shipped one) unless
 fixed, optionally ν (logit over the table's
@@ -29,7 +29,7 @@ from typing import Literal
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _afm_master
+from .._afm import master as _afm_master
 from .._numerics import check_value
 from ._least_squares import FitResult, FitResultView, Parameter, least_squares
 
@@ -234,7 +234,7 @@ def fit(
     """Fit E (and w unless given, optionally ν and a contact offset) to a compression curve.
 
     Args:
-        data: the measured curve (:class:`AFMData`; ``read_curve_csv`` in :mod:`jaxprint._cli_afm` reads CSV).
+        data: the measured curve (:class:`AFMData`; ``read_curve_csv`` in :mod:`jaxprint.cli.afm` reads CSV).
         nu: Poisson ratio (fixed unless ``fit_nu``; the start when fitted).
         w: fix the Mooney–Rivlin ratio instead of fitting it.
         fit_nu: fit ν too (needs a master-curve table with several ν).

@@ -40,8 +40,8 @@ def add_parser(commands) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import runner, simulate
-    from . import scene as scene_module
+    from .. import runner, simulate
+    from .. import scene as scene_module
 
     path = Path(args.scene)
     if not path.is_file():

@@ -14,11 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._numerics import check_value, is_concrete
-from ._roscoe_elongation import ElongationState, steady_elongation
+from .._numerics import check_value, is_concrete
+from .elongation import ElongationState, steady_elongation
 
 if TYPE_CHECKING:
-    from .roscoe import ShearState
+    from ..roscoe import ShearState
 
 __all__ = [
     "NozzleShearProfile",
@@ -84,7 +84,7 @@ class NozzleExitEstimate(eqx.Module):
 
 
 def _check_pipe(name, solution):
-    from .pipe import PipeSolution
+    from ..pipe import PipeSolution
 
     if not isinstance(solution, PipeSolution):
         raise ValueError(
@@ -120,7 +120,7 @@ def nozzle_shear_profile(
     rate = solution.shear_rate(r)
     viscosity = solution.viscosity(r)
     mu = _as_float(shear_modulus)
-    from .roscoe import steady_shear
+    from ..roscoe import steady_shear
 
     state = steady_shear(stress / mu, w, viscosity_ratio, **solver)
     if cell_radius is None:
@@ -200,7 +200,7 @@ def exit_elongation(
     the axis); pub3 prints (18) with the tensile sign (``nozzle_exit.md`` §4.2). Beyond the existence limit
     (stationary theory: unbounded strain) the state has status STATUS_NO_STEADY_STATE.
     """
-    from . import printing
+    from .. import printing
 
     _check_pipe("exit_elongation", solution)
     check_value(

@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._numerics import check_value
+from .._numerics import check_value
 
 __all__ = [
     "FLUID",

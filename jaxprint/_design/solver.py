@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._numerics import check_value, is_concrete, warn_if_float32
+from .._numerics import check_value, is_concrete, warn_if_float32
 
 _OWNER = "jaxprint.design"
 

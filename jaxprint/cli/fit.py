@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import PROG, _Entry, _positive
-from .fit import capillary
-from .io import CapillaryTable, _agg_figure, check_can_write, check_plot_suffix, read_capillary_csv
-from .units import gauge_inner_radius, gauge_number
+from ..fit import capillary
+from ..io import CapillaryTable, _agg_figure, check_can_write, check_plot_suffix, read_capillary_csv
+from ..units import gauge_inner_radius, gauge_number
+from .common import PROG, Entry, positive
 
 __all__ = [
     "add_fit_parser",
@@ -147,7 +147,7 @@ def add_fit_parser(commands) -> None:
     )
     output.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     cap.set_defaults(handler=_run_capillary)
-    from ._cli_afm import add_fit_afm_parser  # `jaxprint fit afm`
+    from .afm import add_fit_afm_parser  # `jaxprint fit afm`
 
     add_fit_afm_parser(experiments)
 
@@ -171,7 +171,7 @@ class CapillaryInput:
         return self.table.size
 
 
-def _needle_value(table: CapillaryTable, key: str, entry: _Entry | None, what: str, option: str):
+def _needle_value(table: CapillaryTable, key: str, entry: Entry | None, what: str, option: str):
     column = table.columns.get("diameter" if key == "radius" and "diameter" in table.columns else key)
     per_row = table.radius if key == "radius" else table.length
     if per_row is not None and entry is not None:
@@ -189,11 +189,11 @@ def _needle_value(table: CapillaryTable, key: str, entry: _Entry | None, what: s
 def load_capillary(
     path,
     *,
-    radius: _Entry | None = None,
-    diameter: _Entry | None = None,
-    gauge: _Entry | None = None,
-    length: _Entry | None = None,
-    density: _Entry | None = None,
+    radius: Entry | None = None,
+    diameter: Entry | None = None,
+    gauge: Entry | None = None,
+    length: Entry | None = None,
+    density: Entry | None = None,
 ) -> CapillaryInput:
     """Read a capillary CSV file and combine it with the needle and density options (raises ValueError)."""
     table = read_capillary_csv(path)
@@ -212,10 +212,10 @@ def load_capillary(
         r = gauge_inner_radius(gauge.value, gauge.label)
         inputs["gauge"] = gauge_number(gauge.value, gauge.label)
     elif size is diameter:
-        r = _positive(diameter, "m") / 2.0
+        r = positive(diameter, "m") / 2.0
     else:
-        r = _positive(radius, "m")
-    l = per_row_length if per_row_length is not None else _positive(length, "m")
+        r = positive(radius, "m")
+    l = per_row_length if per_row_length is not None else positive(length, "m")
     r_rows = np.broadcast_to(np.asarray(r, dtype=np.float64), table.pressure_drop.shape)
     l_rows = np.broadcast_to(np.asarray(l, dtype=np.float64), table.pressure_drop.shape)
     needles = sorted({(float(a), float(b)) for a, b in zip(r_rows, l_rows, strict=True)})
@@ -231,13 +231,13 @@ def load_capillary(
                 f"{table.path}: column {column!r} holds mass flow rates; give the ink density with --density "
                 "(e.g. --density '1000 kg/m^3' or '1 g/mL') to convert them to volumetric flow rates"
             )
-        rho = _positive(density, "kg/m^3")
+        rho = positive(density, "kg/m^3")
         arguments.update(mass_flow_rate=table.mass_flow_rate, density=rho)
         inputs["density"] = rho
         flow_text = f"mass flow rates at {rho:g} kg/m^3"
     else:
         if density is not None:
-            _positive(density, "kg/m^3")  # still a valid density, but unused
+            positive(density, "kg/m^3")  # still a valid density, but unused
             print(
                 f"{PROG}: note: {density.label} is not used: {table.path} gives volumetric flow rates",
                 file=sys.stderr,
@@ -586,9 +586,9 @@ def write_fit_plot(path, fits, title: str = "", overwrite: bool = False, referen
 # =========================================================================================== command
 
 
-def _entry(args, name: str) -> _Entry | None:
+def _entry(args, name: str) -> Entry | None:
     value = getattr(args, name)
-    return None if value is None else _Entry(value, "--" + name.replace("_", "-"))
+    return None if value is None else Entry(value, "--" + name.replace("_", "-"))
 
 
 def _run_capillary(args: argparse.Namespace) -> int:

@@ -35,8 +35,8 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from ._lbm_geometry import FLUID, FREE_SLIP, PRESSURE, VELOCITY, WALL
-from ._lbm_lattice import CS2, Lattice, c_dot
+from .geometry import FLUID, FREE_SLIP, PRESSURE, VELOCITY, WALL
+from .lattice import CS2, Lattice, c_dot
 
 __all__ = ["LinkTables", "link_tables", "stream"]
 

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import lbm
+from .. import lbm
 
 __all__ = ["default_block_size", "differentiable_run", "mean_velocity", "flow_rate"]
 

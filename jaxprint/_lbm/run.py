@@ -29,8 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import lbm, runner
-from ._lbm_lattice import CS2
+from .. import lbm, runner
+from .lattice import CS2
 
 __all__ = ["LBMState", "LBMBlowUp", "DEFAULT_SPEED_LIMIT", "describe", "run_with_checkpoints"]
 

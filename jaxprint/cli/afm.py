@@ -10,7 +10,7 @@
   optionally ``sigma [nN]``. Instrument files (JPK, Asylum, ...) are read through the optional package
   ``afmformats`` when it is installed.
 
-Registered by :func:`jaxprint.cli.build_parser` (:func:`add_parser`) and :func:`jaxprint._cli_fit.add_fit_parser`
+Registered by :func:`jaxprint.cli.build_parser` (:func:`add_parser`) and :func:`jaxprint.cli.fit.add_fit_parser`
 (:func:`add_fit_afm_parser`). Usage: ``docs/afm.md``.
 """
 
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import (
+from ..io import (
     _agg_figure,
     _find_column,
     _is_number,
@@ -33,7 +33,7 @@ from .io import (
     check_plot_suffix,
     read_table_rows,
 )
-from .units import parse_quantity
+from ..units import parse_quantity
 
 __all__ = ["add_parser", "add_fit_afm_parser", "read_curve_csv", "read_instrument_file"]
 
@@ -71,7 +71,7 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
     ``force [nN]`` (any force unit; a bare header is N) and an optional ``sigma``. Lines starting with ``#``
     and blank lines are skipped; delimiters: comma, semicolon or tab.
     """
-    from .fit.afm import AFMData
+    from ..fit.afm import AFMData
 
     path = Path(path)
     where, header, data_rows = read_table_rows(path)
@@ -158,7 +158,7 @@ def read_instrument_file(path, radius: float, probe_radius: float | None = None)
             f"{path}: reading AFM instrument files needs the optional package 'afmformats' "
             "(pip install afmformats), or export the curve to CSV"
         ) from None
-    from .fit.afm import AFMData
+    from ..fit.afm import AFMData
 
     curves = afmformats.load_data(str(path))
     if not curves:
@@ -187,7 +187,7 @@ def read_instrument_file(path, radius: float, probe_radius: float | None = None)
 # =========================================================================================== parsers
 
 
-def _quantity(args, name: str, unit: str, *, positive: bool = True):
+def quantity(args, name: str, unit: str, *, positive: bool = True):
     value = getattr(args, name)
     if value is None:
         return None
@@ -320,18 +320,18 @@ def add_fit_afm_parser(experiments) -> None:
 
 
 def _material(args):
-    from . import hyperelastic
+    from .. import hyperelastic
 
-    E = _quantity(args, "E", "Pa")
+    E = quantity(args, "E", "Pa")
     nu = float(args.nu)
     w = float(args.w)
     return hyperelastic.MooneyRivlin(E=E, nu=nu, w=w), E, nu, w
 
 
 def _run_simulate(args) -> int:
-    from . import afm, mesh
+    from .. import afm, mesh
 
-    radius = _quantity(args, "radius", "m")
+    radius = quantity(args, "radius", "m")
     material, E, nu, w = _material(args)
     if args.points < 1:
         raise ValueError(f"--points must be >= 1, got {args.points}")
@@ -343,7 +343,7 @@ def _run_simulate(args) -> int:
     cell = mesh.read(args.mesh) if args.mesh else mesh.default_sphere(args.element_size)
     height = float(np.ptp(np.asarray(cell.points)[:, 2]))
     cell = cell.scaled(2.0 * radius / height)
-    probe = _quantity(args, "probe_radius", "m")
+    probe = quantity(args, "probe_radius", "m")
     if probe is None:
         top = float(args.max_deformation) if args.max_deformation is not None else 0.5
         if not 0 < top < 0.95:
@@ -353,7 +353,7 @@ def _run_simulate(args) -> int:
         x_name, x_unit = "deformation", "-"
         hertz = np.asarray(afm.hertz_two_plate(x, E, nu, radius))
     else:
-        top = _quantity(args, "max_indentation", "m") or 0.3 * radius
+        top = quantity(args, "max_indentation", "m") or 0.3 * radius
         x = np.linspace(0.0, top, args.points + 1)[1:]
         curve = afm.indent(cell, material, probe, x)
         x_name, x_unit = "indentation", "m"
@@ -401,7 +401,7 @@ def _run_simulate(args) -> int:
                 f"{curve.cell_stress[i]:>12.5g} {curve.taylor_deformation[i]:>8.4f} {curve.volume_ratio[i]:>8.4f}"
             )
     if args.csv is not None:
-        from .io import write_profiles_csv
+        from ..io import write_profiles_csv
 
         write_profiles_csv(args.csv, columns, overwrite=args.force)
         print(f"wrote {args.csv}", file=sys.stderr)
@@ -418,7 +418,7 @@ def _run_simulate(args) -> int:
         figure.savefig(args.plot, dpi=120)
         print(f"wrote {args.plot}", file=sys.stderr)
     if args.meshes is not None and curve.positions is not None:
-        from . import mesh as mesh_module
+        from .. import mesh as mesh_module
 
         folder = Path(args.meshes)
         folder.mkdir(parents=True, exist_ok=True)
@@ -430,7 +430,7 @@ def _run_simulate(args) -> int:
 
 
 def _run_master(args) -> int:
-    from . import _afm_master
+    from .._afm import master as _afm_master
 
     check_can_write(args.output, args.force)
     w = _floats(args.w, "--w") if args.w else _afm_master.DEFAULT_W
@@ -465,10 +465,10 @@ def _fit_dict(fit) -> dict:
 
 
 def _run_fit(args) -> int:
-    from .fit import afm as fit_afm
+    from ..fit import afm as fit_afm
 
-    radius = _quantity(args, "radius", "m")
-    probe = _quantity(args, "probe_radius", "m")
+    radius = quantity(args, "radius", "m")
+    probe = quantity(args, "probe_radius", "m")
     if args.plot is not None:
         check_can_write(args.plot, args.force)
         check_plot_suffix(args.plot, "--plot")

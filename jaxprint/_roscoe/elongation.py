@@ -30,9 +30,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._jeffery_integrals import DUPLICATION_STEPS, integrals_from_squares
-from ._numerics import check_value, is_concrete, warn_if_float32
-from ._roscoe_shear import STATUS_CONVERGED, STATUS_NO_STEADY_STATE, _padded, _unpad
+from .._numerics import check_value, is_concrete, warn_if_float32
+from .jeffery import DUPLICATION_STEPS, integrals_from_squares
+from .shear import STATUS_CONVERGED, STATUS_NO_STEADY_STATE, _padded, _unpad
 
 __all__ = ["ElongationState", "steady_elongation", "elongation_limit"]
 

@@ -40,8 +40,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import hyperelastic
-from .mesh import ReferenceGeometry
+from .. import hyperelastic
+from ..mesh import ReferenceGeometry
 
 #: Armijo constant of the line search, and its largest number of step halvings.
 ARMIJO = 1e-4

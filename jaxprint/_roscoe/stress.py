@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._numerics import check_value
+from .._numerics import check_value
 
 __all__ = [
     "elastic_stresses",

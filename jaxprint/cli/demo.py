@@ -14,7 +14,7 @@ Its ``[demo.fit]`` table names the bundled SYNTHETIC capillary data (``alginate_
 generated with those parameters by ``examples/make_capillary_data.py``); the demo fits the ink to them, reports
 the fitted parameters next to the generating ones and uses the fitted ink downstream. The cells are pub3's
 (µ = 1 kPa, R_c = 8 µm, neo-Hookean, viscosity ratio 1) unless ``[demo.cells]`` says otherwise, with the
-thesis's survival threshold from the job file. ``jaxprint assess`` (:mod:`jaxprint._cli_assess`) runs the same
+thesis's survival threshold from the job file. ``jaxprint assess`` (:mod:`jaxprint.cli.assess`) runs the same
 pipeline on the user's files and options.
 """
 
@@ -30,24 +30,9 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
-from .cli import (
-    DEFAULT_POINTS,
-    EXAMPLE_JOB,
-    INK_PARAMETERS,
-    SOLUTION_FIELDS,
-    PipeJob,
-    _Entry,
-    _positive,
-    _quantity,
-    _read_config,
-    _resolve,
-    notes,
-    profiles,
-    solution_dict,
-    solve,
-    summary_table,
-)
-from .io import _agg_figure, write_profiles_csv, write_profiles_plot
+from ..io import _agg_figure, write_profiles_csv, write_profiles_plot
+from .common import EXAMPLE_JOB, INK_PARAMETERS, Entry, PipeJob, positive, quantity, read_config, resolve
+from .pipe import DEFAULT_POINTS, SOLUTION_FIELDS, notes, profiles, solution_dict, solve, summary_table
 
 #: The cells of the demo when ``[demo.cells]`` gives no mechanics: pub3's (``nozzle_exit.md`` §2).
 DEMO_CELL_MECHANICS = {"shear_modulus": 1000.0, "cell_radius": 8e-6, "w": 1.0, "viscosity_ratio": 1.0}
@@ -75,7 +60,7 @@ CELL_KEYS = (
 
 def _example_file(name: str) -> Path:
     """A bundled example: ``jaxprint/data/NAME`` (packaged) or ``examples/NAME`` (source checkout)."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parent.parent  # the jaxprint package folder
     for candidate in (here / "data" / name, here.parent / "examples" / name):
         if candidate.is_file():
             return candidate
@@ -120,8 +105,8 @@ class CellInputs:
         return dataclasses.asdict(self)
 
 
-def _bounded(entry: _Entry, low: float, high: float | None) -> float:
-    value = _quantity(entry, "")
+def _bounded(entry: Entry, low: float, high: float | None) -> float:
+    value = quantity(entry, "")
     if not (math.isfinite(value) and value >= low and (high is None or value <= high)):
         valid = f"[{low:g}, {'inf)' if high is None else f'{high:g}]'}"
         raise ValueError(f"{entry.label}: {entry.value!r} is outside the valid range {valid}")
@@ -145,14 +130,14 @@ def cell_inputs(
     values = dataclasses.asdict(defaults if defaults is not None else CellInputs())
 
     def entry(key):
-        return _Entry(table[key], (labels or {}).get(key, f"{label} {key}"))
+        return Entry(table[key], (labels or {}).get(key, f"{label} {key}"))
 
     for key, unit in (("critical_stress", "Pa"), ("spread", "Pa"), ("cell_radius", "m"), ("max_offset", "m")):
         if key in table:
-            values[key] = _positive(entry(key), unit)
+            values[key] = positive(entry(key), unit)
     for key in ("shear_modulus", "mu"):
         if key in table:
-            values["shear_modulus"] = _positive(entry(key), "Pa")
+            values["shear_modulus"] = positive(entry(key), "Pa")
     if "w" in table:
         values["w"] = _bounded(entry("w"), 0.0, 1.0)
     if "viscosity_ratio" in table:
@@ -183,12 +168,12 @@ def cell_inputs(
 class AssessmentInputs:
     """Everything :func:`run_assessment` needs; built from a job file and/or command-line options."""
 
-    config: dict  # the [ink]/[needle]/[drive]/[solver] entries (name -> _Entry), options merged in
+    config: dict  # the [ink]/[needle]/[drive]/[solver] entries (name -> Entry), options merged in
     cells: CellInputs
     fit: dict | None = None  # a fit table (FIT_KEYS), or None
     fit_label: str = "[fit]"
     fit_base: Path | None = None  # folder of relative paths in the fit table
-    measured_viscosity: _Entry | None = None  # a viscosity table to compare with
+    measured_viscosity: Entry | None = None  # a viscosity table to compare with
     title: str = "jaxprint assessment"
     description: str | None = None
     reference: dict = dataclasses.field(default_factory=dict)  # published values ([demo.reference])
@@ -197,10 +182,10 @@ class AssessmentInputs:
 
 def demo_inputs(job_file: Path) -> AssessmentInputs:
     """The demo's inputs from its job file: [ink]… tables, [demo], [demo.fit], [demo.cells], [demo.reference]."""
-    config, demo = _read_config(job_file)
+    config, demo = read_config(job_file)
     measured = None
     if "measured_viscosity" in demo:
-        measured = _Entry(
+        measured = Entry(
             demo["measured_viscosity"], f"{job_file.name}: [demo] measured_viscosity", job_file.parent
         )
     return AssessmentInputs(
@@ -231,9 +216,9 @@ def run_assessment(inputs: AssessmentInputs, output: Path) -> int:
     config = dict(inputs.config)
     if inputs.fit is not None and not any(key in config for key in ("model", "viscosity_csv")):
         # the fitted ink replaces this stand-in (which only lets the needle and drive be checked first)
-        config["model"] = _Entry("newtonian", "[fit]")
-        config["eta"] = _Entry(1.0, "[fit]")
-    job = _resolve(config)
+        config["model"] = Entry("newtonian", "[fit]")
+        config["eta"] = Entry(1.0, "[fit]")
+    job = resolve(config)
     _check_cells(inputs.cells, job)
     fitted = _fit_ink(inputs.fit, inputs.fit_label, inputs.fit_base) if inputs.fit is not None else None
     if fitted is not None:
@@ -246,7 +231,7 @@ def run_assessment(inputs: AssessmentInputs, output: Path) -> int:
         measured = {**inputs.config, "viscosity_csv": inputs.measured_viscosity}
         for key in ("model", *INK_PARAMETERS):
             measured.pop(key, None)
-        measured_job = _resolve(measured)
+        measured_job = resolve(measured)
         comparison = (measured_job, solve(measured_job))
 
     estimates = _cell_rows(solution, job, inputs.cells)
@@ -297,7 +282,7 @@ def _fit_ink(spec: dict, label: str, base: Path | None = None) -> _FittedInk:
     """Fit a fit table's capillary data (keys: data, model, residuals, radius/diameter/gauge, length, density,
     and a ``generating`` table of the values that made synthetic data). ``label`` names the table in messages,
     relative paths are relative to ``base``."""
-    from ._cli_fit import MODEL_CHOICES, load_capillary, run_fit
+    from .fit import MODEL_CHOICES, load_capillary, run_fit
 
     if not isinstance(spec, dict) or "data" not in spec:
         raise ValueError(f"{label} needs a 'data' key naming a capillary CSV file")
@@ -308,7 +293,7 @@ def _fit_ink(spec: dict, label: str, base: Path | None = None) -> _FittedInk:
     if base is not None and not path.is_absolute():
         path = base / path
     needle = {
-        key: spec[key] if isinstance(spec[key], _Entry) else _Entry(spec[key], f"{label} {key}")
+        key: spec[key] if isinstance(spec[key], Entry) else Entry(spec[key], f"{label} {key}")
         for key in ("radius", "diameter", "gauge", "length", "density")
         if key in spec
     }
@@ -326,7 +311,7 @@ def _fit_ink(spec: dict, label: str, base: Path | None = None) -> _FittedInk:
     for key, value in spec.get("generating", {}).items():
         if key not in INK_PARAMETERS:
             raise ValueError(f"{label}.generating: unknown parameter {key!r}")
-        generating[key] = _positive(_Entry(value, f"{label}.generating {key}"), INK_PARAMETERS[key])
+        generating[key] = positive(Entry(value, f"{label}.generating {key}"), INK_PARAMETERS[key])
     return _FittedInk(data, fit, generating, label)
 
 
@@ -345,7 +330,7 @@ def _with_fitted_ink(job: PipeJob, fitted: _FittedInk) -> PipeJob:
 
 
 def _fit_json(fitted: _FittedInk) -> dict:
-    from ._cli_fit import fit_dict
+    from .fit import fit_dict
 
     fit = fitted.fit
     inputs = {**fitted.data.inputs, "model": fit.model, "residuals": fit.residuals_kind}
@@ -353,8 +338,8 @@ def _fit_json(fitted: _FittedInk) -> dict:
 
 
 def _write_fit_figure(path: Path, fitted: _FittedInk) -> None:
-    from ._cli_fit import write_fit_plot
-    from .fit import capillary
+    from ..fit import capillary
+    from .fit import write_fit_plot
 
     fit = fitted.fit
     reference = None
@@ -368,7 +353,7 @@ def _write_fit_figure(path: Path, fitted: _FittedInk) -> None:
 
 def _fit_rows(fitted: _FittedInk) -> list[tuple]:
     """(name, value, stderr, (lo, hi), unit, generating or None, inside the interval or None) per parameter."""
-    from ._cli_fit import PARAMETER_UNITS
+    from .fit import PARAMETER_UNITS
 
     fit = fitted.fit
     rows = []
@@ -569,7 +554,7 @@ def _array(value):
 def _cell_rows(solution, job: PipeJob, cells: CellInputs):
     """(key, label, value, unit, source) rows from ``jaxprint.printing``, or a message if it lacks them."""
     try:
-        from . import printing
+        from .. import printing
 
         functions = {name: getattr(printing, name) for name in CELL_FUNCTIONS}
         return _cell_estimates(
@@ -692,7 +677,7 @@ def _roscoe_results(solution, cells: CellInputs) -> _RoscoeResults:
 
 @eqx.filter_jit  # one compiled program for the profile, the maximum and the exit (no per-call dispatch)
 def _roscoe_compiled(solution, r, shear_modulus, cell_radius, w, viscosity_ratio, max_offset, branch):
-    from . import roscoe
+    from .. import roscoe
 
     profile = roscoe.nozzle_shear_profile(
         solution, r, shear_modulus, w, viscosity_ratio, cell_radius=cell_radius, throw=False
@@ -714,7 +699,7 @@ def _describe_mechanics(cells: CellInputs, source: bool = True) -> str:
 
 
 def _roscoe_dicts(results: _RoscoeResults, cells: CellInputs) -> dict:
-    from ._cli_roscoe import _exit_dict, _profile_extra, _state_dicts
+    from .roscoe import _exit_dict, _profile_extra, _state_dicts
 
     rows = _state_dicts(results.profile.state, _profile_extra(results.profile))
     for row in rows:

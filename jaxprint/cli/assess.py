@@ -23,7 +23,7 @@ import argparse
 import tomllib
 from pathlib import Path
 
-from ._demo import FIT_KEYS, AssessmentInputs, CellInputs, cell_inputs, check_output_folder, run_assessment
+from .demo import FIT_KEYS, AssessmentInputs, CellInputs, cell_inputs, check_output_folder, run_assessment
 
 __all__ = ["add_parser", "run", "read_job", "JOB_TABLES"]
 
@@ -62,8 +62,8 @@ FIT_OPTIONS = {
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``jaxprint assess`` on the ``jaxprint`` sub-command action ``subparsers``."""
-    from ._cli_fit import MODEL_CHOICES
-    from .cli import add_flow_options, add_ink_parameter_options
+    from .common import add_flow_options, add_ink_parameter_options
+    from .fit import MODEL_CHOICES
 
     parser = subparsers.add_parser(
         "assess",
@@ -156,11 +156,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def read_job(path) -> tuple[dict, dict, dict]:
     """(entries, tables, meta) of an assessment job file.
 
-    ``entries``: the ``jaxprint pipe`` keys as ``_Entry`` values (tables [ink], [needle], [drive], [solver]);
+    ``entries``: the ``jaxprint pipe`` keys as ``Entry`` values (tables [ink], [needle], [drive], [solver]);
     ``tables``: the ``fit``, ``cells``, ``reference`` and ``compare`` tables (``[demo.fit]`` etc. fill in for
     missing ones); ``meta``: ``title`` and ``description``. Raises ValueError for unknown tables and keys.
     """
-    from .cli import CONFIG_KEYS, _Entry
+    from .common import CONFIG_KEYS, Entry
 
     path = Path(path)
     with path.open("rb") as handle:
@@ -184,7 +184,7 @@ def read_job(path) -> tuple[dict, dict, dict]:
                     raise ValueError(
                         f"{path}: [{table}] has an unknown key {key!r}; valid keys: {', '.join(CONFIG_KEYS[table])}"
                     )
-                entries[key] = _Entry(value, f"{path.name}: [{table}] {key}", path.parent)
+                entries[key] = Entry(value, f"{path.name}: [{table}] {key}", path.parent)
         else:
             tables[table] = dict(content)
     demo = tables.pop("demo", {})
@@ -211,8 +211,8 @@ def _fit_table(
     args, tables: dict, config: dict, job_file: Path | None
 ) -> tuple[dict | None, str, Path | None]:
     """The fit table (file's [fit] with the options on top), its label and the folder of its relative paths."""
-    from .cli import _Entry
-    from .io import read_capillary_csv
+    from ..io import read_capillary_csv
+    from .common import Entry
 
     label = tables.get("fit_label", f"{job_file.name}: [fit]" if job_file else "[fit]")
     base = job_file.parent if job_file else None
@@ -240,7 +240,7 @@ def _fit_table(
         if key in ("radius", "diameter", "gauge"):
             for other in ("radius", "diameter", "gauge"):
                 spec.pop(other, None)
-        spec[key] = _Entry(value, "--" + dest.replace("_", "-"))
+        spec[key] = Entry(value, "--" + dest.replace("_", "-"))
     # the needle of the data defaults to the printing needle when the file gives none per row
     data = Path(str(spec["data"]))
     if base is not None and not data.is_absolute():
@@ -277,20 +277,20 @@ def _cells(args, tables: dict, job_file: Path | None) -> CellInputs:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``jaxprint assess`` for parsed arguments; raises ``ValueError`` for bad input (main() reports it)."""
-    from .cli import _Entry, _merge
+    from .common import Entry, merge
 
     output = check_output_folder(args.output, args.force)  # refuse before computing anything
     job_file = Path(args.config) if args.config is not None else None
     entries, tables, meta = read_job(job_file) if job_file is not None else ({}, {}, {})
-    config = _merge(entries, args)
+    config = merge(entries, args)
     fit, fit_label, fit_base = _fit_table(args, tables, config, job_file)
     cells = _cells(args, tables, job_file)
     measured = None
     if args.compare_viscosity_csv is not None:
-        measured = _Entry(str(Path(args.compare_viscosity_csv).resolve()), "--compare-viscosity-csv")
+        measured = Entry(str(Path(args.compare_viscosity_csv).resolve()), "--compare-viscosity-csv")
     elif "compare" in tables and "viscosity_csv" in tables["compare"]:
         label = tables.get("compare_label", f"{job_file.name}: [compare] viscosity_csv")
-        measured = _Entry(tables["compare"]["viscosity_csv"], label, job_file.parent)
+        measured = Entry(tables["compare"]["viscosity_csv"], label, job_file.parent)
     reference = tables.get("reference", {})
     if not isinstance(reference, dict):
         raise ValueError("[reference] must be a table of published values (and a 'source')")

@@ -29,8 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._lbm_lattice import CS2, Lattice, c_dot, lattice, moment_norms
-from .rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, _cross_viscosity, _cy_viscosity
+from ..rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, _cross_viscosity, _cy_viscosity
+from .lattice import CS2, Lattice, c_dot, lattice, moment_norms
 
 _LOG2 = float(np.log(2.0))
 

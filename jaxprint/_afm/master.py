@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._numerics import check_value
+from .._numerics import check_value
 
 DATA_FILE = "afm_master_curves.npz"
 #: Grid of the cached table: w = 0.25 … 1 every 0.25, ν = 0.48, δ every 0.025 up to 0.7. w = 0 is left out: on
@@ -87,7 +87,7 @@ def compute(
     ``progress(text)`` is called after each curve. Points beyond the last δ that converged for *every*
     (ν, w) are dropped from the table (the grid must be rectangular); the metadata lists them.
     """
-    from . import __version__, afm, hyperelastic, mesh
+    from .. import __version__, afm, hyperelastic, mesh
 
     w = np.asarray(w, np.float64)
     nu = np.asarray(nu, np.float64)
@@ -193,7 +193,7 @@ def merge(tables) -> MasterCurves:
 
 def save(path, curves: MasterCurves, *, force: bool = False) -> Path:
     """Write ``curves`` as an npz file (refuses to overwrite unless ``force``)."""
-    from .io import check_can_write
+    from ..io import check_can_write
 
     path = check_can_write(path, overwrite=force)
     with open(path, "wb") as handle:  # np.savez would append ".npz" to another suffix

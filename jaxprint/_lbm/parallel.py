@@ -34,8 +34,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from . import lbm
-from ._lbm_boundaries import LinkTables, stream
+from .. import lbm
+from .boundaries import LinkTables, stream
 
 __all__ = ["sharded_run", "slab_sharding"]
 

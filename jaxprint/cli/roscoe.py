@@ -24,9 +24,9 @@ import math
 
 import numpy as np
 
-from . import roscoe
-from .io import _agg_figure, check_can_write, check_plot_suffix
-from .units import parse_quantity
+from .. import roscoe
+from ..io import _agg_figure, check_can_write, check_plot_suffix
+from ..units import parse_quantity
 
 __all__ = ["add_parser", "run"]
 
@@ -64,7 +64,7 @@ _STATE_FIELDS = (
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``jaxprint roscoe`` on the ``jaxprint`` sub-command action ``subparsers``."""
-    from .cli import INK_PARAMETERS
+    from .common import INK_PARAMETERS
 
     parser = subparsers.add_parser(
         "roscoe",
@@ -188,7 +188,7 @@ def _scalar(text, unit, name, low, high=None) -> float:
     return value
 
 
-def _positive(text, unit, name) -> float:
+def positive(text, unit, name) -> float:
     value = parse_quantity(text, unit, name)
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name}: {text!r} = {value:g} {unit} is outside the valid range (0, inf) {unit}")
@@ -196,7 +196,7 @@ def _positive(text, unit, name) -> float:
 
 
 def _printing_given(args) -> bool:
-    from .cli import CONFIG_KEYS
+    from .common import CONFIG_KEYS
 
     keys = [key for keys in CONFIG_KEYS.values() for key in keys]
     return args.config is not None or any(getattr(args, key, None) is not None for key in keys)
@@ -311,7 +311,7 @@ def _run_capillary(args, w, phi) -> int:
 def _run_stress(args, w, phi) -> int:
     if args.mu is None:
         raise ValueError("--fluid-stress needs the cell's shear modulus --mu, e.g. --mu 1kPa")
-    mu = _positive(args.mu, "Pa", "--mu")
+    mu = positive(args.mu, "Pa", "--mu")
     stress = _list(args.fluid_stress, "Pa", "--fluid-stress")
     if np.any(~np.isfinite(stress)) or np.any(stress < 0):
         raise ValueError(f"--fluid-stress: stresses must be finite and >= 0 Pa, got {stress.tolist()}")
@@ -351,7 +351,8 @@ def _run_stress(args, w, phi) -> int:
 
 
 def _run_printing(args, w, phi) -> int:
-    from . import cli
+    from . import common
+    from . import pipe as pipe_command
 
     if args.mu is None or args.cell_radius is None:
         raise ValueError("printing mode: give the cell's shear modulus --mu and radius --cell-radius")
@@ -359,17 +360,17 @@ def _run_printing(args, w, phi) -> int:
         raise ValueError("--shear-rate: only used with --fluid-stress (the nozzle flow sets the shear rate)")
     if args.points < 1:
         raise ValueError(f"--points: {args.points} must be at least 1")
-    mu = _positive(args.mu, "Pa", "--mu")
-    cell_radius = _positive(args.cell_radius, "m", "--cell-radius")
-    config = cli._read_config(args.config)[0] if args.config is not None else {}
-    job = cli._resolve(cli._merge(config, args))
-    solution = cli.solve(job)
+    mu = positive(args.mu, "Pa", "--mu")
+    cell_radius = positive(args.cell_radius, "m", "--cell-radius")
+    config = common.read_config(args.config)[0] if args.config is not None else {}
+    job = common.resolve(common.merge(config, args))
+    solution = pipe_command.solve(job)
     radius = float(solution.radius)
     if not cell_radius < 0.5 * radius:
         raise ValueError(
             f"--cell-radius: {cell_radius * 1e6:g} um must be below half the needle radius ({radius * 5e5:g} um)"
         )
-    offset = None if args.max_offset is None else _positive(args.max_offset, "m", "--max-offset")
+    offset = None if args.max_offset is None else positive(args.max_offset, "m", "--max-offset")
     if offset is not None and offset > radius:
         raise ValueError(
             f"--max-offset: {offset * 1e6:g} um lies outside the needle (radius {radius * 1e6:g} um)"
@@ -429,9 +430,9 @@ def _exit_dict(exit_: roscoe.NozzleExitEstimate, branch) -> dict:
 
 
 def _printing_dict(job, solution, profile, peak, exit_, mu, cell_radius, w, phi, args) -> dict:
-    from . import cli
+    from . import pipe as pipe_command
 
-    pipe_fields = {name: _number(getattr(solution, name)) for name, _ in cli.SOLUTION_FIELDS}
+    pipe_fields = {name: _number(getattr(solution, name)) for name, _ in pipe_command.SOLUTION_FIELDS}
     inputs = {
         **job.inputs,
         "shear_modulus": mu,

@@ -67,7 +67,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._jeffery_integrals import DUPLICATION_STEPS, integrals_from_squares
+from .jeffery import DUPLICATION_STEPS, integrals_from_squares
 
 #: Status codes of a steady-shear solution.
 STATUS_CONVERGED = 0

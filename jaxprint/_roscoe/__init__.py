@@ -1,0 +1,1 @@
+"""Internals of jaxprint (see docs/architecture.md)."""
