@@ -86,9 +86,9 @@ def probe_curve(quick: bool) -> dict:
 
 
 def figure(plates: dict, probe: dict, path: Path) -> None:
-    from jaxprint.io import _agg_figure
+    from jaxprint.io import agg_figure
 
-    fig = _agg_figure(figsize=(15, 4.6), layout="constrained")
+    fig = agg_figure(figsize=(15, 4.6), layout="constrained")
     a, b, c = fig.subplots(1, 3)
     d = 100 * plates["deformation"]
     for name, f in plates["ref52"].items():

@@ -233,9 +233,9 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
 
 
 def write_figure(results: dict, path: Path) -> None:
-    from jaxprint.io import _agg_figure
+    from jaxprint.io import agg_figure
 
-    fig = _agg_figure(figsize=(10.0, 4.0))
+    fig = agg_figure(figsize=(10.0, 4.0))
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
     styles = {"float32": "o-", "float64": "s--"}
     colours = {"staircase": "C0", "curved": "C1"}

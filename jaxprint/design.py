@@ -61,7 +61,7 @@ from ._design.solver import (
     DesignResult,
     DesignVariable,
     GridSearchResult,
-    _as_float,
+    as_float,
     grid_search,
     minimize,
 )
@@ -115,10 +115,10 @@ class CellMechanics(eqx.Module):
         check_value(owner, "cell_radius", cell_radius, low=0.0, low_open=True, unit="m")
         check_value(owner, "w", w, low=0.0, high=1.0)
         check_value(owner, "viscosity_ratio", viscosity_ratio, low=0.0)
-        self.shear_modulus = _as_float(shear_modulus)
-        self.cell_radius = _as_float(cell_radius)
-        self.w = _as_float(w)
-        self.viscosity_ratio = _as_float(viscosity_ratio)
+        self.shear_modulus = as_float(shear_modulus)
+        self.cell_radius = as_float(cell_radius)
+        self.w = as_float(w)
+        self.viscosity_ratio = as_float(viscosity_ratio)
 
 
 def _peak_cell(solution, cell: CellMechanics):
@@ -209,7 +209,7 @@ def _free_or_fixed(name: str, value, unit: str):
         check_value(f"{_OWNER}.needle_design", f"{name} upper", value[1], low=0.0, low_open=True, unit=unit)
         return DesignVariable(name, value[0], value[1]), None
     check_value(f"{_OWNER}.needle_design", name, value, low=0.0, low_open=True, unit=unit)
-    return None, _as_float(value)
+    return None, as_float(value)
 
 
 def _needle_setup(
@@ -266,7 +266,7 @@ def _needle_setup(
     if cell is not None and not isinstance(cell, CellMechanics):
         raise ValueError(f"{owner}: 'cell' must be a CellMechanics, got {type(cell).__name__}")
     optional = (max_cell_stress, min_survival, critical_stress, spread, max_wall_shear_stress)
-    args = _NeedleArgs(ink, fixed, cell, *(None if v is None else _as_float(v) for v in optional))
+    args = _NeedleArgs(ink, fixed, cell, *(None if v is None else as_float(v) for v in optional))
     return tuple(variables), args, tuple(names)
 
 
@@ -354,7 +354,7 @@ class _InkArgs(eqx.Module):
 
 def _ink_with(ink, x):
     names = sorted(x)
-    return eqx.tree_at(lambda i: [getattr(i, n) for n in names], ink, [_as_float(x[n]) for n in names])
+    return eqx.tree_at(lambda i: [getattr(i, n) for n in names], ink, [as_float(x[n]) for n in names])
 
 
 def _ink_solution(x, args: _InkArgs):
@@ -451,12 +451,12 @@ def _ink_setup(
         names.append("max_pressure_gradient")
     args = _InkArgs(
         ink,
-        _as_float(radius),
-        _as_float(flow_rate),
+        as_float(radius),
+        as_float(flow_rate),
         cell,
-        None if min_rest_viscosity is None else _as_float(min_rest_viscosity),
-        None if min_rest_viscosity is None else _as_float(rest_shear_rate),
-        None if max_pressure_gradient is None else _as_float(max_pressure_gradient),
+        None if min_rest_viscosity is None else as_float(min_rest_viscosity),
+        None if min_rest_viscosity is None else as_float(rest_shear_rate),
+        None if max_pressure_gradient is None else as_float(max_pressure_gradient),
         objective,
     )
     return tuple(variables), args, tuple(names)

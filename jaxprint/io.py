@@ -41,7 +41,7 @@ def _normalise(name: str) -> str:
     return re.sub(r"[\s\-]+", "_", name.strip().lower())
 
 
-def _split_header_cell(cell: str) -> tuple[str, str | None]:
+def split_header_cell(cell: str) -> tuple[str, str | None]:
     """``"viscosity [mPa s]"`` -> (``"viscosity"``, ``"mPa s"``); the unit is ``None`` if absent."""
     match = _HEADER_CELL.match(cell.strip())
     if match is None:  # unbalanced brackets: treat the whole cell as a name
@@ -50,7 +50,7 @@ def _split_header_cell(cell: str) -> tuple[str, str | None]:
     return _normalise(match.group("name")), (unit.strip() or None) if unit is not None else None
 
 
-def _find_column(
+def find_column(
     names: list[str], accepted: tuple[str, ...], what: str, where: str, header: list[str]
 ) -> int:
     hits = [i for i, name in enumerate(names) if name in accepted]
@@ -84,16 +84,16 @@ def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
     """
     path = Path(path)
     where, header, rows = read_table_rows(path)
-    if all(_is_number(cell) for cell in header):
+    if all(is_number(cell) for cell in header):
         raise ValueError(
             f"{where}: no header row; the first line must name the columns, e.g. "
             "'shear_rate [1/s], viscosity [Pa s]'"
         )
-    split = [_split_header_cell(cell) for cell in header]
+    split = [split_header_cell(cell) for cell in header]
     names = [name for name, _ in split]
     columns = {
-        "shear_rate": (_find_column(names, SHEAR_RATE_NAMES, "shear-rate", where, header), "1/s"),
-        "viscosity": (_find_column(names, VISCOSITY_NAMES, "viscosity", where, header), "Pa*s"),
+        "shear_rate": (find_column(names, SHEAR_RATE_NAMES, "shear-rate", where, header), "1/s"),
+        "viscosity": (find_column(names, VISCOSITY_NAMES, "viscosity", where, header), "Pa*s"),
     }
     factors = {}
     for key, (index, si_unit) in columns.items():
@@ -119,7 +119,7 @@ def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
                     f"{here}: missing value (the row has {len(row)} cells, the header {len(header)})"
                 )
             cell = row[index]
-            if not _is_number(cell):
+            if not is_number(cell):
                 raise ValueError(f"{here}: {cell!r} is not a number")
             value = float(cell) * factors[key]
             if not (math.isfinite(value) and value > 0):
@@ -173,7 +173,7 @@ def read_table_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]]]:
     )
 
 
-def _is_number(text: str) -> bool:
+def is_number(text: str) -> bool:
     try:
         float(text)
     except ValueError:
@@ -257,9 +257,9 @@ def read_capillary_csv(path) -> CapillaryTable:
     path = Path(path)
     where, header, rows = read_table_rows(path)
     example = "'pressure_drop [kPa], flow_rate [uL/min]' or 'pressure [kPa], mass_flow_rate [mg/min]'"
-    if all(_is_number(cell) for cell in header):
+    if all(is_number(cell) for cell in header):
         raise ValueError(f"{where}: no header row; the first line must name the columns, e.g. {example}")
-    split = [_split_header_cell(cell) for cell in header]
+    split = [split_header_cell(cell) for cell in header]
     names = [name for name, _ in split]
     index = {
         key: _optional_column(names, accepted, what, where, header)
@@ -315,7 +315,7 @@ def read_capillary_csv(path) -> CapillaryTable:
                     f"{here}: missing value (the row has {len(row)} cells, the header {len(header)})"
                 )
             cell = row[i]
-            if not _is_number(cell):
+            if not is_number(cell):
                 raise ValueError(f"{here}: {cell!r} is not a number")
             value = float(cell) * factors[key]
             if not (math.isfinite(value) and value > 0):
@@ -417,7 +417,7 @@ _PROFILE_PANELS = (
 )
 
 
-def _agg_figure(**options):
+def agg_figure(**options):
     # matplotlib is imported on use (it is slow to load); a Figure on an Agg canvas needs no global backend
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -429,7 +429,7 @@ def _agg_figure(**options):
 
 def check_plot_suffix(path, name: str = "path") -> None:
     """Raise ``ValueError`` (naming ``name``) unless the suffix of ``path`` is an image format matplotlib writes."""
-    supported = _agg_figure().canvas.get_supported_filetypes()
+    supported = agg_figure().canvas.get_supported_filetypes()
     if Path(path).suffix.lstrip(".").lower() not in supported:
         raise ValueError(
             f"{name}: cannot tell the image format of {path!s} from its suffix; use .png, .pdf or .svg "
@@ -452,7 +452,7 @@ def write_profiles_plot(
     """
     path = check_can_write(path, overwrite)
     check_plot_suffix(path)
-    figure = _agg_figure(figsize=(9.0, 6.5), layout="constrained")
+    figure = agg_figure(figsize=(9.0, 6.5), layout="constrained")
     axes = figure.subplots(2, 2, sharex=True)
     r = np.asarray(columns["r [m]"]) * 1e6
     for ax, (key, scale, label, yscale) in zip(axes.ravel(), _PROFILE_PANELS, strict=True):

@@ -259,12 +259,12 @@ class PowerLaw(AbstractInk):
         return safe_pow(stress / self.m, 1.0 / self.n)
 
 
-def _cross_viscosity(eta0, eta_inf, K, alpha, shear_rate):
+def cross_viscosity(eta0, eta_inf, K, alpha, shear_rate):
     """η = η∞ + (η0 − η∞)/(1 + (K γ̇)^α) (thesis (2.8); η∞ = 0 gives (2.9), pub1 eq. (10))."""
     return eta_inf + (eta0 - eta_inf) / (1.0 + safe_pow(K * shear_rate, alpha))
 
 
-def _cy_viscosity(eta0, eta_inf, K, a1, a2, shear_rate):
+def carreau_yasuda_viscosity(eta0, eta_inf, K, a1, a2, shear_rate):
     """η = η∞ + (η0 − η∞)/[1 + (K γ̇)^a1]^(a2/a1) (pub1 eq. (9)/(S-87), thesis (2.12))."""
     x = safe_pow(K * shear_rate, a1)
     return eta_inf + (eta0 - eta_inf) * jnp.exp(-(a2 / a1) * jnp.log1p(x))
@@ -303,7 +303,7 @@ class Cross(AbstractInk):
         self.eta_inf = _as_float(eta_inf)
 
     def viscosity(self, shear_rate):
-        return _cross_viscosity(self.eta0, self.eta_inf, self.K, self.alpha, _as_float(shear_rate))
+        return cross_viscosity(self.eta0, self.eta_inf, self.K, self.alpha, _as_float(shear_rate))
 
     def log_stress(self, log_shear_rate):
         x = jnp.exp(self.alpha * (jnp.log(self.K) + log_shear_rate))
@@ -385,7 +385,7 @@ class CarreauYasuda(AbstractInk):
         self.a2 = _as_float(a2)
 
     def viscosity(self, shear_rate):
-        return _cy_viscosity(self.eta0, self.eta_inf, self.K, self.a1, self.a2, _as_float(shear_rate))
+        return carreau_yasuda_viscosity(self.eta0, self.eta_inf, self.K, self.a1, self.a2, _as_float(shear_rate))
 
     def log_stress(self, log_shear_rate):
         log_x = self.a1 * (jnp.log(self.K) + log_shear_rate)

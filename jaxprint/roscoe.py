@@ -63,12 +63,12 @@ from ._roscoe.shear import (
     STATUS_NO_STEADY_STATE,
     STATUS_OUTSIDE_FAMILY,
     ShapeFamily,
-    _padded,
-    _unpad,
+    padded,
+    unpad,
 )
 from ._roscoe.stress import (
-    _differences_from_logs,
-    _von_mises_from_differences,
+    differences_from_logs,
+    von_mises_from_differences,
     elastic_stresses,
     normal_stress_differences,
     oblate_von_mises,
@@ -252,9 +252,9 @@ def _state_from_logs(l1, l2, l3, t, ca, w, phi, ok, status, iterations) -> Shear
     # outline seen along the gradient: semi-axes sqrt(α1² cos²θ + α2² sin²θ) (flow) and α3 (vorticity)
     log_flow = 0.5 * (jnp.logaddexp(2.0 * l1, 2.0 * l2 + 2.0 * t) - jnp.logaddexp(0.0, 2.0 * t))
     d_view = jnp.abs(jnp.tanh(0.5 * (log_flow - l3)))
-    d12, d23, d31 = _differences_from_logs(l1, l2, l3, w)
+    d12, d23, d31 = differences_from_logs(l1, l2, l3, w)
     principal = jnp.stack([(d12 - d31) / 3.0, (d23 - d12) / 3.0, (d31 - d23) / 3.0], axis=-1)
-    vm = _von_mises_from_differences(d12, d23, d31)
+    vm = von_mises_from_differences(d12, d23, d31)
     positive = ca > 0
     vm_fluid = jnp.where(positive, vm / jnp.where(positive, ca, 1.0), SPHERE_STRESS_RATIO)
     viscous = -phi * tank * 2.0 * jnp.sinh(u)  # (α1² − α2²)/(α1α2) = 2 sinh u
@@ -381,8 +381,8 @@ def steady_shear(
     config = _shear.ShearConfig(int(duplication_steps), float(tolerance), int(max_iterations))
     ca, w, phi = (_as_float(v) for v in (capillary_number, w, viscosity_ratio))
     concrete = is_concrete(ca, w, phi)
-    (ca, w, phi), shape, n = _padded(ca, w, phi)
-    state = _unpad(_steady_shear_compiled(ca, w, phi, config, bool(throw) and not concrete), shape, n)
+    (ca, w, phi), shape, n = padded(ca, w, phi)
+    state = unpad(_steady_shear_compiled(ca, w, phi, config, bool(throw) and not concrete), shape, n)
     if concrete and throw:
         _raise_no_steady_state("steady_shear", state)
     return state
@@ -563,8 +563,8 @@ def steady_shear_curve(
         _check_shear_inputs(owner, capillary_number, family.w, viscosity_ratio)
         ca, phi = _as_float(capillary_number), _as_float(viscosity_ratio)
     concrete = is_concrete(ca, phi, family)
-    (ca, phi), shape, n = _padded(ca, phi)
-    state = _unpad(_curve_compiled(family, ca, phi, float(tolerance), bool(throw) and not concrete), shape, n)
+    (ca, phi), shape, n = padded(ca, phi)
+    state = unpad(_curve_compiled(family, ca, phi, float(tolerance), bool(throw) and not concrete), shape, n)
     if concrete and throw:
         _raise_no_steady_state(owner, state)
     return state

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jaxprint import cli, io, pipe, rheology
+from jaxprint import io, pipe, rheology
 from jaxprint.cli import pipe as pipe_command
 from jaxprint.cli import main
 

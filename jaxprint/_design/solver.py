@@ -38,7 +38,7 @@ STEP_MIN, STEP_MAX = 1e-10, 1e10
 BACKTRACK_LOW, BACKTRACK_HIGH, SMALLEST_STEP = 0.1, 0.5, 1e-14
 
 
-def _as_float(x) -> jax.Array:
+def as_float(x) -> jax.Array:
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
@@ -76,8 +76,8 @@ class DesignVariable(eqx.Module):
                 f"{float(np.asarray(lower))!r}"
             )
         self.name = name
-        self.lower = _as_float(lower)
-        self.upper = _as_float(upper)
+        self.lower = as_float(lower)
+        self.upper = as_float(upper)
         self.log = bool(log)
 
     def from_unit(self, u) -> jax.Array:
@@ -94,7 +94,7 @@ class DesignVariable(eqx.Module):
 
     def to_unit(self, value) -> jax.Array:
         """u ∈ [0, 1] of a physical value (clipped to the bounds)."""
-        value = _as_float(value)
+        value = as_float(value)
         if self.log:
             lo, hi = jnp.log(self.lower), jnp.log(self.upper)
             u = (jnp.log(value) - lo) / (hi - lo)
@@ -303,7 +303,7 @@ def _floats_to_arrays(tree):
     """Python floats in ``args`` become arrays (jit leaves: a new value does not recompile); ints, bools and
     strings stay static."""
     return jax.tree_util.tree_map(
-        lambda leaf: _as_float(leaf) if isinstance(leaf, float) else leaf, tree, is_leaf=lambda x: x is None
+        lambda leaf: as_float(leaf) if isinstance(leaf, float) else leaf, tree, is_leaf=lambda x: x is None
     )
 
 
@@ -323,7 +323,7 @@ def _unit_start(variables, initial) -> jax.Array:
             check_value(f"{_OWNER}.minimize", f"initial[{v.name!r}]", initial[v.name])
             values.append(v.to_unit(initial[v.name]))
         else:
-            values.append(_as_float(0.5))
+            values.append(as_float(0.5))
     return jnp.stack(values)
 
 
@@ -332,7 +332,7 @@ def _call(fun, variables, u, args):
     out = fun(_design(variables, u), args)
     objective, constraints = out[0], out[1]
     quantities = dict(out[2]) if len(out) > 2 else {}
-    return _as_float(objective).reshape(()), jnp.reshape(_as_float(constraints), (-1,)), quantities
+    return as_float(objective).reshape(()), jnp.reshape(as_float(constraints), (-1,)), quantities
 
 
 def _evaluator(fun, variables, args, autodiff):

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, _cross_viscosity, _cy_viscosity
+from ..rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, cross_viscosity, carreau_yasuda_viscosity
 from .lattice import CS2, Lattice, c_dot, lattice, moment_norms
 
 _LOG2 = float(np.log(2.0))
@@ -159,9 +159,9 @@ def ink_viscosity(ink, shear_rate):
     float type; the lattice Boltzmann step must stay in its own dtype). Closed forms for the common models,
     exp(ln σ(ln γ̇) − ln γ̇) otherwise."""
     if isinstance(ink, Cross):
-        return _cross_viscosity(ink.eta0, ink.eta_inf, ink.K, ink.alpha, shear_rate)
+        return cross_viscosity(ink.eta0, ink.eta_inf, ink.K, ink.alpha, shear_rate)
     if isinstance(ink, CarreauYasuda):
-        return _cy_viscosity(ink.eta0, ink.eta_inf, ink.K, ink.a1, ink.a2, shear_rate)
+        return carreau_yasuda_viscosity(ink.eta0, ink.eta_inf, ink.K, ink.a1, ink.a2, shear_rate)
     if isinstance(ink, Newtonian):
         return ink.eta + 0.0 * shear_rate
     positive = shear_rate > 0

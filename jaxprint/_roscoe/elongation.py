@@ -32,7 +32,7 @@ import numpy as np
 
 from .._numerics import check_value, is_concrete, warn_if_float32
 from .jeffery import DUPLICATION_STEPS, integrals_from_squares
-from .shear import STATUS_CONVERGED, STATUS_NO_STEADY_STATE, _padded, _unpad
+from .shear import STATUS_CONVERGED, STATUS_NO_STEADY_STATE, padded, unpad
 
 __all__ = ["ElongationState", "steady_elongation", "elongation_limit"]
 
@@ -231,11 +231,11 @@ def steady_elongation(
         )
     ratio, w_ = (jnp.asarray(v, dtype=jnp.result_type(float)) for v in (stress_ratio, w))
     concrete = is_concrete(ratio, w_)
-    (ratio, w_), shape, n = _padded(ratio, w_)
+    (ratio, w_), shape, n = padded(ratio, w_)
     state = _elongation_compiled(
         ratio, w_, sign, int(duplication_steps), branch, bool(throw) and not concrete
     )
-    state = _unpad(state, shape, n)
+    state = unpad(state, shape, n)
     ratio = ratio[:n].reshape(shape)
     if concrete and throw and not np.all(np.asarray(state.converged)):
         bad = ~np.asarray(state.converged)

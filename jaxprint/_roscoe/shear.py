@@ -111,7 +111,7 @@ def _bucket(n: int) -> int:
     return 1 if n <= 1 else max(16, 1 << (n - 1).bit_length())
 
 
-def _padded(*arrays):
+def padded(*arrays):
     """Broadcast, flatten and pad (repeating the first entry) to the bucket size; returns (flat, shape, n)."""
     arrays = jnp.broadcast_arrays(*arrays)
     shape = arrays[0].shape
@@ -128,7 +128,7 @@ def _padded(*arrays):
     return flat, shape, n
 
 
-def _unpad(tree, shape, n):
+def unpad(tree, shape, n):
     return jax.tree_util.tree_map(lambda v: v[:n].reshape(shape + v.shape[1:]), tree)
 
 

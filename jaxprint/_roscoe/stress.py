@@ -42,7 +42,7 @@ def _inverse_square_difference(li, lj):
     return -jnp.exp(-2.0 * lj) * jnp.expm1(-2.0 * (li - lj))
 
 
-def _differences_from_logs(l1, l2, l3, w):
+def differences_from_logs(l1, l2, l3, w):
     """((σ1−σ2), (σ2−σ3), (σ3−σ1))/µ, thesis (3.40)."""
 
     def one(li, lj):
@@ -53,7 +53,7 @@ def _differences_from_logs(l1, l2, l3, w):
 
 def _principal_from_logs(l1, l2, l3, w):
     """Deviatoric σ_ii/µ = w(α_i² − I/3) + (1 − w)(K/3 − α_i⁻²) (``roscoe.md`` §1) from logarithms."""
-    d12, d23, d31 = _differences_from_logs(l1, l2, l3, w)
+    d12, d23, d31 = differences_from_logs(l1, l2, l3, w)
     return jnp.stack([(d12 - d31) / 3.0, (d23 - d12) / 3.0, (d31 - d23) / 3.0], axis=-1)
 
 
@@ -62,7 +62,7 @@ def _safe_sqrt(q):
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, q, 1.0)), 0.0)
 
 
-def _von_mises_from_differences(d12, d23, d31):
+def von_mises_from_differences(d12, d23, d31):
     return _safe_sqrt(0.5 * (d12 * d12 + d23 * d23 + d31 * d31))  # (3.38)
 
 
@@ -93,7 +93,7 @@ def normal_stress_differences(stretches, w=1.0) -> jax.Array:
     """((σ1 − σ2), (σ2 − σ3), (σ3 − σ1))/µ on the last axis: thesis (3.40)–(3.43)."""
     check_value(f"{_OWNER}.normal_stress_differences", "w", w, low=0.0, high=1.0)
     l1, l2, l3 = _logs_of(stretches, "normal_stress_differences")
-    return jnp.stack(_differences_from_logs(l1, l2, l3, _as_float(w)), axis=-1)
+    return jnp.stack(differences_from_logs(l1, l2, l3, _as_float(w)), axis=-1)
 
 
 def von_mises_stress(stretches, w=1.0) -> jax.Array:
@@ -103,7 +103,7 @@ def von_mises_stress(stretches, w=1.0) -> jax.Array:
     """
     check_value(f"{_OWNER}.von_mises_stress", "w", w, low=0.0, high=1.0)
     l1, l2, l3 = _logs_of(stretches, "von_mises_stress")
-    return _von_mises_from_differences(*_differences_from_logs(l1, l2, l3, _as_float(w)))
+    return von_mises_from_differences(*differences_from_logs(l1, l2, l3, _as_float(w)))
 
 
 def taylor_deformation(stretches) -> jax.Array:
@@ -166,7 +166,7 @@ def simple_shear_von_mises(a, w=1.0) -> jax.Array:
     check_value(f"{_OWNER}.simple_shear_von_mises", "w", w, low=0.0, high=1.0)
     la = jnp.log(_as_float(a))
     w = _as_float(w)
-    return _von_mises_from_differences(*_differences_from_logs(la, -la, jnp.zeros_like(la), w))
+    return von_mises_from_differences(*differences_from_logs(la, -la, jnp.zeros_like(la), w))
 
 
 def sheared_sphere_von_mises(deformation, w=1.0) -> jax.Array:

@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from ..io import (
-    _agg_figure,
-    _find_column,
-    _is_number,
-    _split_header_cell,
+    agg_figure,
+    find_column,
+    is_number,
+    split_header_cell,
     check_can_write,
     check_plot_suffix,
     read_table_rows,
@@ -75,11 +75,11 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
 
     path = Path(path)
     where, header, data_rows = read_table_rows(path)
-    if all(_is_number(c) for c in header):
+    if all(is_number(c) for c in header):
         raise ValueError(f"{where}: no header row; name the columns, e.g. 'deformation [-], force [nN]'")
-    split = [_split_header_cell(c) for c in header]
+    split = [split_header_cell(c) for c in header]
     names = [n for n, _ in split]
-    force_col = _find_column(names, FORCE_NAMES, "force", where, header)
+    force_col = find_column(names, FORCE_NAMES, "force", where, header)
     kinds = {
         "deformation": [i for i, n in enumerate(names) if n in DEFORMATION_NAMES],
         "indentation": [i for i, n in enumerate(names) if n in INDENTATION_NAMES],
@@ -115,7 +115,7 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
             here = f"{path}: line {number}, column {header[col]!r}"
             if col >= len(row) or not row[col]:
                 raise ValueError(f"{here}: missing value")
-            if not _is_number(row[col]):
+            if not is_number(row[col]):
                 raise ValueError(f"{here}: {row[col]!r} is not a number")
             value = float(row[col]) * factor
             if not math.isfinite(value):
@@ -406,7 +406,7 @@ def _run_simulate(args) -> int:
         write_profiles_csv(args.csv, columns, overwrite=args.force)
         print(f"wrote {args.csv}", file=sys.stderr)
     if args.plot is not None:
-        figure = _agg_figure(figsize=(6.4, 4.6), layout="constrained")
+        figure = agg_figure(figsize=(6.4, 4.6), layout="constrained")
         ax = figure.add_subplot()
         scale = 1e6 if x_unit == "m" else 100.0
         ax.plot(x * scale, curve.force * 1e9, "o-", label=f"simulation (w = {w:g})")
@@ -521,7 +521,7 @@ def _run_fit(args) -> int:
                 f"RSS = {hertz.result.rss:.4g} (model RSS = {model.result.rss:.4g})"
             )
     if args.plot is not None:
-        figure = _agg_figure(figsize=(6.4, 4.8), layout="constrained")
+        figure = agg_figure(figsize=(6.4, 4.8), layout="constrained")
         ax = figure.add_subplot()
         d = np.asarray(data.deformation)
         grid = np.linspace(0.0, float(d.max()), 200)

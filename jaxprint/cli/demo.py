@@ -30,7 +30,7 @@ from pathlib import Path
 import equinox as eqx
 import numpy as np
 
-from ..io import _agg_figure, write_profiles_csv, write_profiles_plot
+from ..io import agg_figure, write_profiles_csv, write_profiles_plot
 from .common import EXAMPLE_JOB, INK_PARAMETERS, Entry, PipeJob, positive, quantity, read_config, resolve
 from .pipe import DEFAULT_POINTS, SOLUTION_FIELDS, notes, profiles, solution_dict, solve, summary_table
 
@@ -822,7 +822,7 @@ def _write_cells_figure(path: Path, results: _RoscoeResults, cells: CellInputs, 
     state = profile.state
     ok = np.asarray(state.converged)
     r = np.asarray(profile.radial_position) * 1e6
-    figure = _agg_figure(figsize=(9.5, 3.9), layout="constrained")
+    figure = agg_figure(figsize=(9.5, 3.9), layout="constrained")
     left, right = figure.subplots(1, 2, sharex=True)
     left.plot(r[ok], np.asarray(state.taylor_deformation)[ok], color="C0", label="Taylor deformation D")
     left.set_ylabel("D [-]")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fit import capillary
-from ..io import CapillaryTable, _agg_figure, check_can_write, check_plot_suffix, read_capillary_csv
+from ..io import CapillaryTable, agg_figure, check_can_write, check_plot_suffix, read_capillary_csv
 from ..units import gauge_inner_radius, gauge_number
 from .common import PROG, Entry, positive
 
@@ -500,7 +500,7 @@ def write_fit_plot(path, fits, title: str = "", overwrite: bool = False, referen
     path = check_can_write(path, overwrite)
     check_plot_suffix(path)
     main = fits[0]
-    figure = _agg_figure(figsize=(11.0, 5.4), layout="constrained")
+    figure = agg_figure(figsize=(11.0, 5.4), layout="constrained")
     grid_spec = figure.add_gridspec(2, 2, height_ratios=(3.0, 1.2))
     left = figure.add_subplot(grid_spec[0, 0])
     strip = figure.add_subplot(grid_spec[1, 0], sharex=left)  # data / fit − 1: makes the band visible

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from .. import roscoe
-from ..io import _agg_figure, check_can_write, check_plot_suffix
+from ..io import agg_figure, check_can_write, check_plot_suffix
 from ..units import parse_quantity
 
 __all__ = ["add_parser", "run"]
@@ -255,7 +255,7 @@ def _describe_cell(w, phi) -> str:
 
 def _plot_curves(path, x, state, xlabel, stress_scale, stress_label, title, overwrite, marker=None):
     path = check_can_write(path, overwrite)
-    figure = _agg_figure(figsize=(9.0, 3.8), layout="constrained")
+    figure = agg_figure(figsize=(9.0, 3.8), layout="constrained")
     left, right = figure.subplots(1, 2, sharex=True)
     ok = np.asarray(state.converged)
     x = np.asarray(x)

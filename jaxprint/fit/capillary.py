@@ -45,7 +45,7 @@ MODELS: dict[str, tuple[Parameter, ...]] = {
         Parameter("a2", "logit", 0.0, 1.0),
     ),
 }
-_ALIASES = {"cy": "carreau-yasuda", "powerlaw": "power-law", "power_law": "power-law"}
+MODEL_ALIASES = {"cy": "carreau-yasuda", "powerlaw": "power-law", "power_law": "power-law"}
 BAGLEY = Parameter("bagley_e", "logit", 0.0, 200.0)
 
 
@@ -55,7 +55,7 @@ class CapillaryData(dict):
 
 
 def _model_key(model: str) -> str:
-    key = _ALIASES.get(model.strip().lower(), model.strip().lower())
+    key = MODEL_ALIASES.get(model.strip().lower(), model.strip().lower())
     if key not in MODELS:
         raise ValueError(f"fit.capillary: unknown model {model!r}; valid models: {', '.join(MODELS)}")
     return key

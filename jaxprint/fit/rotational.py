@@ -28,7 +28,7 @@ import scipy.stats
 from .. import rheology
 from .._numerics import check_value
 from ._least_squares import FitResult, FitResultView, least_squares
-from .capillary import _ALIASES, MODELS, make_ink
+from .capillary import MODEL_ALIASES, MODELS, make_ink
 
 __all__ = ["RotationalFit", "fit", "initial_guess"]
 
@@ -41,7 +41,7 @@ _PLATEAU_SLOPE = 0.05
 
 
 def _model_key(model: str) -> str:
-    key = _ALIASES.get(str(model).strip().lower(), str(model).strip().lower())
+    key = MODEL_ALIASES.get(str(model).strip().lower(), str(model).strip().lower())
     if key not in MODELS:
         raise ValueError(f"{_OWNER}: unknown model {model!r}; valid models: {', '.join(MODELS)}")
     return key
