@@ -513,7 +513,7 @@ def _repulsion_energy(positions, surface, strength, cutoff, n_cells: int):
 
 
 def _build_advance(config: lbm.LBMConfig, n_cells: int, kernel: str, surface, cutoff: float, repulsion: bool):
-    raw = lbm._raw_step(config)
+    raw = lbm.step_function(config)
     shape = config.shape
     dtype = jnp.dtype(config.dtype)
 

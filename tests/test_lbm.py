@@ -103,7 +103,7 @@ def _random_state(lat, shape=(4, 3, 2)):
 
 
 def _fast_collision(lat, kind, f, force, rates, per_class=True):
-    """The library's collision (``lbm._local``): MRT corrections summed per direction class by a small dot
+    """The library's collision (``lbm.collide``): MRT corrections summed per direction class by a small dot
     (``per_class``) or, the direct form, Σ_k M_ki a_k in each direction."""
     fs = [f[i] for i in range(lat.q)]
     rows = mrt_even_rows(lat) if kind == "mrt" else ()

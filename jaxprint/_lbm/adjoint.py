@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import lbm
+from . import step as core
 
 __all__ = ["default_block_size", "differentiable_run", "mean_velocity", "flow_rate"]
 
@@ -43,14 +43,14 @@ def _check_count(owner: str, name: str, value) -> int:
     return int(value)
 
 
-def _identity_diagnostics(dtype) -> lbm.StepDiagnostics:
-    # neutral elements of the reductions of lbm.run (min, max, max)
-    return lbm.StepDiagnostics(jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype), jnp.zeros((), dtype))
+def _identity_diagnostics(dtype) -> core.StepDiagnostics:
+    # neutral elements of the reductions of core.run (min, max, max)
+    return core.StepDiagnostics(jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype), jnp.zeros((), dtype))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4))
 def _compiled(
-    config: lbm.LBMConfig,
+    config: core.LBMConfig,
     num_blocks: int,
     block_size: int,
     remainder: int,
@@ -59,7 +59,7 @@ def _compiled(
     params,
     force_field,
 ):
-    step = lbm.make_step(config)
+    step = core.make_step(config)
 
     def one(f):
         return step(f, params, force_field)
@@ -71,7 +71,7 @@ def _compiled(
         def body(c, _):
             f, info = c
             f, d = one(f)
-            return (f, lbm.merge_diagnostics(info, d)), None
+            return (f, core.merge_diagnostics(info, d)), None
 
         carry, _ = jax.lax.scan(body, carry, None, length=length)
         return carry
@@ -87,9 +87,9 @@ def _compiled(
 
 
 def differentiable_run(
-    config: lbm.LBMConfig,
+    config: core.LBMConfig,
     f,
-    params: lbm.LBMParams,
+    params: core.LBMParams,
     num_steps: int,
     *,
     block_size: int | None = None,
@@ -109,7 +109,7 @@ def differentiable_run(
         over the steps, None with ``config.diagnostics=False``). Memory of the reverse pass:
         O(N/B + B) population arrays.
     """
-    if not isinstance(config, lbm.LBMConfig):
+    if not isinstance(config, core.LBMConfig):
         raise ValueError(f"differentiable_run: 'config' must be an LBMConfig, got {type(config).__name__}")
     num_steps = _check_count("differentiable_run", "num_steps", num_steps)
     block = (
@@ -123,14 +123,14 @@ def differentiable_run(
     return _compiled(config, num_steps // block, block, num_steps % block, remat_step, f, params, force_field)
 
 
-def _axis(owner: str, config: lbm.LBMConfig, axis) -> int:
+def _axis(owner: str, config: core.LBMConfig, axis) -> int:
     dim = len(config.shape)
     if isinstance(axis, bool) or axis not in range(dim):
         raise ValueError(f"{owner}: parameter 'axis' = {axis!r} must be one of {tuple(range(dim))}")
     return int(axis)
 
 
-def _total_force(config: lbm.LBMConfig, params: lbm.LBMParams, force_field, dtype):
+def _total_force(config: core.LBMConfig, params: core.LBMParams, force_field, dtype):
     force = None
     if config.body_force:
         dim = len(config.shape)
@@ -141,18 +141,20 @@ def _total_force(config: lbm.LBMConfig, params: lbm.LBMParams, force_field, dtyp
     return force
 
 
-def mean_velocity(config: lbm.LBMConfig, f, params: lbm.LBMParams, axis: int, force_field=None) -> jax.Array:
+def mean_velocity(
+    config: core.LBMConfig, f, params: core.LBMParams, axis: int, force_field=None
+) -> jax.Array:
     """Component ``axis`` of the Guo velocity u = (Σ c f + F/2)/ρ averaged over the fluid nodes [lattice]."""
     axis = _axis("mean_velocity", config, axis)
     fluid = jnp.asarray(config.geometry.fluid)
-    _, u = lbm.macroscopic(f, _total_force(config, params, force_field, f.dtype))
+    _, u = core.macroscopic(f, _total_force(config, params, force_field, f.dtype))
     return jnp.sum(jnp.where(fluid, u[axis], 0.0)) / int(np.sum(config.geometry.fluid))
 
 
-def flow_rate(config: lbm.LBMConfig, f, params: lbm.LBMParams, axis: int, force_field=None) -> jax.Array:
+def flow_rate(config: core.LBMConfig, f, params: core.LBMParams, axis: int, force_field=None) -> jax.Array:
     """Volumetric flow rate Q = Σ_cross-section u_axis [lattice units Δx³/Δt] through the planes normal to
     ``axis``, averaged over the planes (the mass-weighted form ρu would differ by O(Ma²))."""
     axis = _axis("flow_rate", config, axis)
     fluid = jnp.asarray(config.geometry.fluid)
-    _, u = lbm.macroscopic(f, _total_force(config, params, force_field, f.dtype))
+    _, u = core.macroscopic(f, _total_force(config, params, force_field, f.dtype))
     return jnp.sum(jnp.where(fluid, u[axis], 0.0)) / config.shape[axis]

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, cross_viscosity, carreau_yasuda_viscosity
+from ..rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, carreau_yasuda_viscosity, cross_viscosity
 from .lattice import CS2, Lattice, c_dot, lattice, moment_norms
 
 _LOG2 = float(np.log(2.0))

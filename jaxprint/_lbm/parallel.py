@@ -34,7 +34,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from .. import lbm
+from . import step as core
 from .boundaries import LinkTables, stream
 
 __all__ = ["sharded_run", "slab_sharding"]
@@ -44,7 +44,7 @@ Method = Literal["auto", "halo", "gspmd"]
 
 
 def _check(config, num_steps, devices, axis):
-    if not isinstance(config, lbm.LBMConfig):
+    if not isinstance(config, core.LBMConfig):
         raise ValueError(f"sharded_run: 'config' must be an LBMConfig, got {type(config).__name__}")
     if isinstance(num_steps, bool) or not isinstance(num_steps, int | np.integer) or num_steps < 1:
         raise ValueError(f"sharded_run: parameter 'num_steps' = {num_steps!r} must be an integer >= 1")
@@ -70,7 +70,7 @@ def _grid_spec(dim: int, axis: int, leading: int) -> P:
     return P(*spec)
 
 
-def slab_sharding(config: lbm.LBMConfig, devices=None, axis: int = 0) -> NamedSharding:
+def slab_sharding(config: core.LBMConfig, devices=None, axis: int = 0) -> NamedSharding:
     """The ``NamedSharding`` of populations (Q, grid) cut into slabs along grid ``axis`` over ``devices``."""
     _, devices, axis = _check(config, 1, devices, axis)
     mesh = Mesh(np.array(devices), (_AXIS_NAME,))
@@ -130,9 +130,9 @@ def _rebuild_tables(recipe, arrays) -> LinkTables | None:
 # ------------------------------------------------------------------------------------------ the local step
 
 
-def _core_tables(config: lbm.LBMConfig) -> LinkTables | None:
+def _core_tables(config: core.LBMConfig) -> LinkTables | None:
     # the hook into the core: the link tables exactly as lbm's single-device step builds them
-    return lbm._tables(config.geometry, config.lattice, config.curved_walls)
+    return core.boundary_links(config.geometry, config.lattice, config.curved_walls)
 
 
 def _cast(tree, dtype):
@@ -152,7 +152,7 @@ def _pad(x, axis: int, before, after):
     return jnp.concatenate([before, x, after], axis=axis)
 
 
-def _local_step(config: lbm.LBMConfig, axis: int, recipe, n_devices: int, n_fluid: int):
+def _local_step(config: core.LBMConfig, axis: int, recipe, n_devices: int, n_fluid: int):
     lat = config.lattice_constants
     dtype = jnp.dtype(config.dtype)
     # populations that cross the cut: c_axis > 0 pull from x − 1 (they need the left neighbour's last layer),
@@ -164,7 +164,7 @@ def _local_step(config: lbm.LBMConfig, axis: int, recipe, n_devices: int, n_flui
 
     def step(f, params, force_field, masks, fluid):
         # masks: the link-table arrays of this slab, padded by one (zero) layer on both sides along axis
-        loc = lbm._local(config, params, f, force_field)
+        loc = core.collide(config, params, f, force_field)
         post = loc.post
         size = f.shape[1 + axis]
         last = jnp.stack([jax.lax.slice_in_dim(post[i], size - 1, size, axis=axis) for i in right])
@@ -198,13 +198,13 @@ def _local_step(config: lbm.LBMConfig, axis: int, recipe, n_devices: int, n_flui
             min_tau = jax.lax.pmin(jnp.min(jnp.where(fluid, loc.tau, jnp.inf)), _AXIS_NAME)
             count = jax.lax.psum(jnp.sum(loc.clipped & fluid, dtype=dtype), _AXIS_NAME)
             clipped = count / n_fluid
-        return f_new, lbm.StepDiagnostics(min_tau.astype(dtype), clipped, max_speed)
+        return f_new, core.StepDiagnostics(min_tau.astype(dtype), clipped, max_speed)
 
     return step
 
 
 @functools.lru_cache(maxsize=16)
-def _compiled(config: lbm.LBMConfig, num_steps: int, devices: tuple, axis: int):
+def _compiled(config: core.LBMConfig, num_steps: int, devices: tuple, axis: int):
     lat = config.lattice_constants
     dim = lat.dim
     n_devices = len(devices)
@@ -228,7 +228,7 @@ def _compiled(config: lbm.LBMConfig, num_steps: int, devices: tuple, axis: int):
         def body(carry, _):
             f, info = carry
             f, d = step(f, params, force_field, masks, fluid)
-            return (f, lbm.merge_diagnostics(info, d)), None
+            return (f, core.merge_diagnostics(info, d)), None
 
         if num_steps > 1:
             (f, info), _ = jax.lax.scan(body, (f, info), None, length=num_steps - 1)
@@ -257,9 +257,9 @@ def _compiled(config: lbm.LBMConfig, num_steps: int, devices: tuple, axis: int):
 
 
 def sharded_run(
-    config: lbm.LBMConfig,
+    config: core.LBMConfig,
     f,
-    params: lbm.LBMParams,
+    params: core.LBMParams,
     num_steps: int,
     *,
     devices=None,
@@ -285,7 +285,7 @@ def sharded_run(
     num_steps, devices, axis = _check(config, num_steps, devices, axis)
     if method not in ("auto", "halo", "gspmd"):
         raise ValueError(f"sharded_run: parameter 'method' = {method!r}; valid: 'auto', 'halo', 'gspmd'")
-    lbm._check_structure(config, params, f, force_field)
+    core.check_structure(config, params, f, force_field)
     if method == "auto":
         method = "gspmd" if config.curved_walls else "halo"
     if method == "halo":
@@ -299,4 +299,4 @@ def sharded_run(
     f = jax.device_put(f, NamedSharding(mesh, _grid_spec(dim, axis, 1)))
     if force_field is not None:
         force_field = jax.device_put(force_field, NamedSharding(mesh, _grid_spec(dim, axis, 1)))
-    return lbm.run(config, f, params, num_steps, force_field=force_field)
+    return core.run(config, f, params, num_steps, force_field=force_field)

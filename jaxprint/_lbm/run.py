@@ -29,7 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import lbm, runner
+from .. import runner
+from . import step as core
 from .lattice import CS2
 
 __all__ = ["LBMState", "LBMBlowUp", "DEFAULT_SPEED_LIMIT", "describe", "run_with_checkpoints"]
@@ -43,7 +44,7 @@ class LBMState(NamedTuple):
     steps so far, or None with ``config.diagnostics=False``)."""
 
     f: jax.Array
-    diagnostics: lbm.StepDiagnostics | None
+    diagnostics: core.StepDiagnostics | None
 
 
 class LBMBlowUp(runner.BlowUp):
@@ -52,7 +53,9 @@ class LBMBlowUp(runner.BlowUp):
     population there, with velocity ``lattice.c[i]``; None when the node left the stable range while still
     finite) and ``cause`` (``"nan"`` or ``"out_of_range"``)."""
 
-    def __init__(self, base: runner.BlowUp, config: lbm.LBMConfig, speed_limit: float | None, hint: str = ""):
+    def __init__(
+        self, base: runner.BlowUp, config: core.LBMConfig, speed_limit: float | None, hint: str = ""
+    ):
         self.step, self.leaf, self.index, self.value = base.step, base.leaf, base.index, base.value
         self.node = tuple(base.index[1:]) if base.leaf == ".f" and len(base.index) > 1 else None
         lat = config.lattice_constants
@@ -81,7 +84,7 @@ def _jsonable_value(x):
     }
 
 
-def describe(config: lbm.LBMConfig, params: lbm.LBMParams, force_field=None) -> dict:
+def describe(config: core.LBMConfig, params: core.LBMParams, force_field=None) -> dict:
     """A JSON-serialisable description of a run's setup (checkpoint metadata): the configuration (the geometry
     by its shape, boundary names and a SHA-1 of the node labels), every parameter leaf by its path (with the
     ink's type), and a SHA-1 of the force field."""
@@ -108,10 +111,10 @@ def describe(config: lbm.LBMConfig, params: lbm.LBMParams, force_field=None) -> 
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _advance(config: lbm.LBMConfig, n: int, speed_limit: float | None, state: LBMState, params, force_field):
-    f, info = lbm.run(config, state.f, params, n, force_field=force_field)
-    info = lbm.merge_diagnostics(state.diagnostics, info) if config.diagnostics else None
-    rho, u = lbm.macroscopic(f, _total_force(config, params, force_field, f.dtype))
+def _advance(config: core.LBMConfig, n: int, speed_limit: float | None, state: LBMState, params, force_field):
+    f, info = core.run(config, state.f, params, n, force_field=force_field)
+    info = core.merge_diagnostics(state.diagnostics, info) if config.diagnostics else None
+    rho, u = core.macroscopic(f, _total_force(config, params, force_field, f.dtype))
     usq = jnp.sum(u * u, axis=0)
     bad = ~(rho > 0)
     if speed_limit is not None:
@@ -125,7 +128,7 @@ def _advance(config: lbm.LBMConfig, n: int, speed_limit: float | None, state: LB
     return LBMState(f, info)
 
 
-def _total_force(config: lbm.LBMConfig, params: lbm.LBMParams, force_field, dtype):
+def _total_force(config: core.LBMConfig, params: core.LBMParams, force_field, dtype):
     force = None
     dim = len(config.shape)
     if config.body_force:
@@ -137,9 +140,9 @@ def _total_force(config: lbm.LBMConfig, params: lbm.LBMParams, force_field, dtyp
 
 
 def run_with_checkpoints(
-    config: lbm.LBMConfig,
+    config: core.LBMConfig,
     f,
-    params: lbm.LBMParams,
+    params: core.LBMParams,
     num_steps: int,
     *,
     interval: int,
@@ -150,7 +153,7 @@ def run_with_checkpoints(
     speed_limit: float | None = DEFAULT_SPEED_LIMIT,
     metadata: Mapping[str, Any] | None = None,
     on_block: Callable[[LBMState, int], None] | None = None,
-) -> tuple[jax.Array, lbm.StepDiagnostics | None, runner.RunInfo]:
+) -> tuple[jax.Array, core.StepDiagnostics | None, runner.RunInfo]:
     """Advance ``f`` to step ``num_steps`` in blocks of ``interval`` steps with an HDF5 checkpoint after each.
 
     Args:
@@ -172,7 +175,7 @@ def run_with_checkpoints(
             state).
         FileExistsError: ``checkpoint`` exists and neither ``resume`` nor ``force`` was given.
     """
-    if not isinstance(config, lbm.LBMConfig):
+    if not isinstance(config, core.LBMConfig):
         raise ValueError(f"run_with_checkpoints: 'config' must be an LBMConfig, got {type(config).__name__}")
     if isinstance(num_steps, bool) or not isinstance(num_steps, int | np.integer) or num_steps < 0:
         raise ValueError(
@@ -187,13 +190,15 @@ def run_with_checkpoints(
                 "(0, inf) (or None)"
             )
         speed_limit = float(speed_limit)
-    lbm._check_structure(config, params, f, force_field)
+    core.check_structure(config, params, f, force_field)
     described = describe(config, params, force_field)
     if metadata is not None:
         described["user"] = dict(metadata)
     if config.diagnostics:
         dtype = jnp.dtype(config.dtype)
-        initial = lbm.StepDiagnostics(jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype), jnp.zeros((), dtype))
+        initial = core.StepDiagnostics(
+            jnp.asarray(jnp.inf, dtype), jnp.zeros((), dtype), jnp.zeros((), dtype)
+        )
     else:
         initial = None
     state = LBMState(jnp.asarray(f), initial)

@@ -284,7 +284,7 @@ class LatticeUnits:
         (``UserWarning``) for Ma > 0.1, for a rescaled Reynolds number > 0.1 when r > 1 (Stokes rescaling no
         longer justified), and for an ink whose τ range leaves [relaxation_time_min, relaxation_time_max]
         (defaults: ``lbm.DEFAULT_RELAXATION_TIME_MIN``/``MAX``; the solver will clip τ there)."""
-        from ..lbm import DEFAULT_RELAXATION_TIME_MAX, DEFAULT_RELAXATION_TIME_MIN
+        from .step import DEFAULT_RELAXATION_TIME_MAX, DEFAULT_RELAXATION_TIME_MIN
 
         tau_lo = DEFAULT_RELAXATION_TIME_MIN if relaxation_time_min is None else relaxation_time_min
         tau_hi = DEFAULT_RELAXATION_TIME_MAX if relaxation_time_max is None else relaxation_time_max
