@@ -5,6 +5,7 @@ in SI are passed to ``pipe.solve`` directly, and the results must agree.
 """
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,13 +14,22 @@ import numpy as np
 import pytest
 
 from jaxprint import io, pipe, rheology
-from jaxprint.cli import pipe as pipe_command
 from jaxprint.cli import main
+from jaxprint.cli import pipe as pipe_command
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 FIELDS = [name for name, _ in pipe_command.SOLUTION_FIELDS]
 CROSS = ["--model", "cross", "--eta0", "6.8", "--K", "0.0358", "--alpha", "0.78"]
 NEEDLE = ["--radius", "275.5um", "--length", "28mm"]
+README_PIPE = [*CROSS, *NEEDLE, "--pressure", "100kPa"]  # the README's first example
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_user_cache():
+    """In-process runs leave the user's cache folder and the session's JAX configuration alone."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("JAXPRINT_CACHE_DIR", "off")
+        yield
 
 
 def _cross():
@@ -337,17 +347,168 @@ def test_example_job_reproduces_pub1_fig7(capsys):
     assert summary["wall_shear_rate"] == pytest.approx(2434, rel=1e-3)
 
 
-def test_demo_report_without_printing_functions(monkeypatch):
-    from jaxprint.cli import demo as _demo
-    from jaxprint import printing
-
-    monkeypatch.delattr(printing, "survival_gaussian", raising=False)
-    lines = _demo._cell_lines(None, None, {})
-    assert len(lines) == 1 and "not available" in lines[0]
-
-
 def test_console_script_help():
     script = Path(sys.executable).with_name("jaxprint")
     result = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0, result.stderr
     assert "usage: jaxprint" in result.stdout and "demo" in result.stdout
+
+
+# =========================================================================================== start-up
+
+
+HEAVY = ("jax", "jaxlib", "equinox", "numpy", "scipy", "matplotlib", "pint", "h5py", "gmsh", "meshio")
+
+
+def _python(code: str, **environment) -> subprocess.CompletedProcess:
+    env = {**os.environ, **environment}
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False, env=env
+    )
+
+
+def test_building_the_parser_imports_nothing_heavy():
+    """`jaxprint --help` must answer at once: the parser (every command's) is standard library only."""
+    code = (
+        "import sys\n"
+        "from jaxprint.cli.main import build_parser\n"
+        "parser = build_parser()\n"
+        "parser.format_help()\n"
+        f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
+    result = _python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
+def test_import_jaxprint_is_lazy_and_complete():
+    code = (
+        "import sys\n"
+        "import jaxprint\n"
+        "assert 'jax' not in sys.modules, 'import jaxprint loaded jax'\n"
+        "from jaxprint import lbm, Cross, solve, PipeSolution\n"
+        "import jaxprint.pipe\n"
+        "assert solve is jaxprint.pipe.solve and PipeSolution is jaxprint.pipe.PipeSolution\n"
+        "assert Cross is jaxprint.rheology.Cross and jaxprint.lbm is lbm\n"
+        "assert all(hasattr(jaxprint, name) for name in jaxprint.__all__)\n"
+        "assert set(jaxprint.__all__) <= set(dir(jaxprint)) and jaxprint.__version__\n"
+        "assert jaxprint.fit.capillary and jaxprint.io.read_viscosity_csv\n"
+        "try:\n"
+        "    jaxprint.no_such_thing\n"
+        "except AttributeError:\n"
+        "    print('ok')\n"
+    )
+    result = _python(code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+COMMANDS = (
+    ["pipe"],
+    ["demo"],
+    ["fit"],
+    ["fit", "capillary"],
+    ["fit", "afm"],
+    ["roscoe"],
+    ["afm"],
+    ["afm", "simulate"],
+    ["afm", "master-curves"],
+    ["assess"],
+    ["bench"],
+    ["simulate"],
+)
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=" ".join)
+def test_every_help_renders_without_format_escapes(command, capsys):
+    assert main([*command, "--help"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("usage: jaxprint " + " ".join(command))
+    assert "%%" not in text and "%(" not in text
+
+
+def test_demo_help_shows_a_plain_percent(capsys):
+    assert main(["demo", "--help"]) == 0
+    assert "2.5 % alginate" in " ".join(capsys.readouterr().out.split())
+
+
+def test_cache_dir_environment():
+    from jaxprint.cli.main import cache_dir
+
+    home = Path.home()
+    assert cache_dir({}) == home / ".cache" / "jaxprint"
+    assert cache_dir({"XDG_CACHE_HOME": "/x/cache"}) == Path("/x/cache/jaxprint")
+    assert cache_dir({"JAXPRINT_CACHE_DIR": "/y", "XDG_CACHE_HOME": "/x"}) == Path("/y")
+    assert cache_dir({"JAXPRINT_CACHE_DIR": "~/c"}) == home / "c"
+    for off in ("", " ", "off", "OFF", "0", "none"):
+        assert cache_dir({"JAXPRINT_CACHE_DIR": off}) is None
+
+
+@pytest.mark.slow
+def test_persistent_cache_second_run_reads_it_and_the_notice_is_on_stderr_only(tmp_path):
+    """First use: the notice on stderr, programs written to the cache; second use: no notice, same JSON."""
+    script = Path(sys.executable).with_name("jaxprint")
+    command = [str(script), "pipe", *README_PIPE, "--json"]
+    env = {**os.environ, "JAXPRINT_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    runs = [subprocess.run(command, capture_output=True, text=True, timeout=300, env=env) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr
+    from jaxprint.cli.main import NOTICE
+
+    assert NOTICE in runs[0].stderr
+    assert NOTICE not in runs[1].stderr
+    assert json.loads(runs[0].stdout) == json.loads(runs[1].stdout)
+    assert any((tmp_path / "cache" / "jax").iterdir())  # compiled programs
+    assert any((tmp_path / "cache" / "pint").iterdir())  # pint's parsed definitions
+
+
+# =========================================================================================== defects
+
+
+def test_two_outputs_on_one_path_are_refused_before_anything_is_written(tmp_path, capsys):
+    same = tmp_path / "same.png"
+    assert main(["pipe", *README_PIPE, "--csv", str(same), "--plot", str(same)]) == 2
+    err = capsys.readouterr().err
+    assert "--csv and --plot both name" in err and str(same) in err
+    assert not same.exists()
+    table = tmp_path / "eta.csv"
+    table.write_text("shear_rate [1/s], viscosity [Pa s]\n1, 2\n10, 1\n100, 0.5\n")
+    argv = ["pipe", "--viscosity-csv", str(table), *NEEDLE, "--pressure", "1kPa", "--csv", str(table)]
+    assert main([*argv, "--force"]) == 2
+    assert "refusing to overwrite an input file" in capsys.readouterr().err
+    assert table.read_text().startswith("shear_rate")
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["--radius", "2km", "--length", "28mm", "--pressure", "100kPa"], "needle radius 2000 m (--radius)"),
+        (["--radius", "275.5um", "--length", "28 km", "--pressure", "100kPa"], "needle length 28000 m"),
+        (["--radius", "275.5um", "--length", "28mm", "--pressure", "100MPa"], "mean velocity u_avg"),
+    ],
+)
+def test_implausible_magnitudes_get_a_note_not_an_error(argv, fragment, capsys):
+    assert main(["pipe", *CROSS, *argv, "--json"]) == 0
+    captured = capsys.readouterr()
+    json.loads(captured.out)  # stdout stays valid JSON
+    assert fragment in captured.err and "jaxprint: note:" in captured.err
+
+
+def test_a_plausible_job_gets_no_note(capsys):
+    assert main(["pipe", *README_PIPE]) == 0
+    assert "note:" not in capsys.readouterr().out
+
+
+def test_turbulent_flow_gets_a_reynolds_note(capsys):
+    assert main(["pipe", "--model", "newtonian", "--eta", "1mPa*s", "--radius", "1mm", "--length", "10mm",
+                 "--pressure", "1bar"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "Reynolds number" in out and "turbulent" in out
+
+
+def test_error_messages_show_numbers_not_numpy_reprs():
+    from jaxprint.cli.common import message
+
+    text = message(ValueError("f: parameter 'x' = np.float64(8e-05) is outside (0, np.float64(7.6e-05))"))
+    assert text == "f: parameter 'x' = 8e-05 is outside (0, 7.6e-05)"

@@ -19,6 +19,16 @@ from jaxprint.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 JOB = EXAMPLES / "alginate_21G.toml"
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_user_cache():
+    """In-process runs leave the user's cache folder and the session's JAX configuration alone."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("JAXPRINT_CACHE_DIR", "off")
+        yield
+
+
 CAPILLARY = EXAMPLES / "alginate_capillary_synthetic.csv"
 REPORT_FILES = {
     "report.md",
@@ -113,7 +123,8 @@ def test_demo_exit_state_closed_form(demo):
 
 def test_assess_with_the_example_job_reproduces_the_demo(demo, tmp_path, capsys):
     output = tmp_path / "assess"
-    assert main(["assess", "--config", str(JOB), "--output", str(output)]) == 0
+    # the README's form: the job file as a positional argument (`jaxprint assess JOB.toml --output DIR`)
+    assert main(["assess", str(JOB), "--output", str(output)]) == 0
     capsys.readouterr()
     assert {p.name for p in output.iterdir()} == REPORT_FILES
     assert _load(output, "summary.json") == _load(demo, "summary.json")
@@ -344,3 +355,9 @@ def test_bench_usage_errors(checkout, capsys, argv, fragment):
 def test_bench_outside_a_checkout(tmp_path, capsys):
     assert main(["bench", "--root", str(tmp_path), "--list"]) == 2
     assert "not a jaxprint source checkout" in capsys.readouterr().err
+
+
+def test_assess_job_file_given_twice_is_refused(tmp_path, capsys):
+    assert main(["assess", str(JOB), "--config", str(JOB), "--output", str(tmp_path / "o")]) == 2
+    assert "give the job file once" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -1,6 +1,7 @@
 """``jaxprint assess``: the demo's pipeline on your own data — fit, needle flow, cells — into a report folder.
 
-Inputs (``docs/user-guide.md``): a TOML job file (``--config``) and/or options, the options taking precedence.
+Inputs (``docs/user-guide.md``): a TOML job file (``jaxprint assess JOB.toml`` or ``--config JOB.toml``) and/or
+options, the options taking precedence.
 
 * the ink: a model with its parameters or a measured viscosity table, as for ``jaxprint pipe`` (``[ink]``), or
   capillary data to fit first (``[fit]`` / ``--capillary-csv``), as ``jaxprint fit capillary``; a fitted ink
@@ -12,9 +13,9 @@ Inputs (``docs/user-guide.md``): a TOML job file (``--config``) and/or options, 
   viscosity_csv`` (a measured viscosity table solved side by side).
 
 The bundled ``examples/alginate_21G.toml`` is a valid job file (its ``[demo.*]`` tables stand in for
-``[fit]``, ``[cells]``, ``[reference]`` and ``[compare]``), so ``jaxprint assess --config
-examples/alginate_21G.toml --output DIR`` reproduces ``jaxprint demo``. The report folder is refused if it is
-not empty, unless ``--force``. Registered by :func:`jaxprint.cli.build_parser` through :func:`add_parser`.
+``[fit]``, ``[cells]``, ``[reference]`` and ``[compare]``), so ``jaxprint assess examples/alginate_21G.toml
+--output DIR`` (or ``--config examples/alginate_21G.toml``) reproduces ``jaxprint demo``. The report folder is
+refused if it is not empty, unless ``--force``. Registered by :func:`jaxprint.cli.build_parser` through :func:`add_parser`.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from __future__ import annotations
 import argparse
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .demo import FIT_KEYS, AssessmentInputs, CellInputs, cell_inputs, check_output_folder, run_assessment
+if TYPE_CHECKING:  # the pipeline (numpy, JAX) is imported when it runs: `jaxprint --help` stays light
+    from ..assess import Cells
 
 __all__ = ["add_parser", "run", "read_job", "JOB_TABLES"]
 
@@ -73,17 +76,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "data, solve the flow in the printing needle, estimate residence times, exit elongation, cell survival "
         "and the Roscoe deformation and stress of the cells at every radius and at the exit, and write "
         "report.md, summary.json, cells.json, profiles.csv and figures into --output. Inputs come from a TOML "
-        "job file (--config; see examples/alginate_21G.toml and docs/user-guide.md) and/or options, which take "
-        "precedence. Quantities take units (275.5um, 100kPa, 1kPa, 8um). Example: jaxprint assess --model cross "
+        "job file (JOB.toml or --config; see examples/alginate_21G.toml and docs/user-guide.md) and/or "
+        "options, which take precedence. Quantities take units (275.5um, 100kPa, 1kPa, 8um). Example: jaxprint assess --model cross "
         "--eta0 6.8 --K 0.0358 --alpha 0.78 --radius 275.5um --length 28mm --pressure 100kPa --critical-stress "
         "150Pa --spread 80Pa --output my-report",
     )
     parser.add_argument(
-        "--config",
-        metavar="FILE",
+        "job",
+        nargs="?",
+        metavar="JOB.toml",
         help="TOML job file: [ink], [needle], [drive], [solver] as for 'jaxprint pipe', plus [fit], [cells], "
-        "[reference], [compare]",
+        "[reference], [compare] (the same as --config JOB.toml)",
     )
+    parser.add_argument("--config", metavar="FILE", help="the job file, as an option")
     ink = parser.add_argument_group(
         "ink (a model with its parameters, a viscosity table, or --capillary-csv)"
     )
@@ -213,6 +218,7 @@ def _fit_table(
     """The fit table (file's [fit] with the options on top), its label and the folder of its relative paths."""
     from ..io import read_capillary_csv
     from .common import Entry
+    from .demo import FIT_KEYS
 
     label = tables.get("fit_label", f"{job_file.name}: [fit]" if job_file else "[fit]")
     base = job_file.parent if job_file else None
@@ -263,8 +269,11 @@ def _fit_table(
     return spec, label, base
 
 
-def _cells(args, tables: dict, job_file: Path | None) -> CellInputs:
-    defaults = CellInputs(mechanics_source=DEFAULT_MECHANICS_SOURCE)
+def _cells(args, tables: dict, job_file: Path | None) -> Cells:
+    from ..assess import Cells
+    from .demo import cell_inputs
+
+    defaults = Cells(mechanics_source=DEFAULT_MECHANICS_SOURCE)
     if "cells" in tables:
         label = tables.get("cells_label", f"{job_file.name}: [cells]" if job_file else "[cells]")
         defaults = cell_inputs(tables["cells"], label, defaults)
@@ -278,9 +287,13 @@ def _cells(args, tables: dict, job_file: Path | None) -> CellInputs:
 def run(args: argparse.Namespace) -> int:
     """Run ``jaxprint assess`` for parsed arguments; raises ``ValueError`` for bad input (main() reports it)."""
     from .common import Entry, merge
+    from .demo import AssessmentInputs, check_output_folder, run_assessment
 
     output = check_output_folder(args.output, args.force)  # refuse before computing anything
-    job_file = Path(args.config) if args.config is not None else None
+    if args.job is not None and args.config is not None:
+        raise ValueError(f"give the job file once: {args.job} or --config {args.config}, not both")
+    job_file = args.job if args.job is not None else args.config
+    job_file = Path(job_file) if job_file is not None else None
     entries, tables, meta = read_job(job_file) if job_file is not None else ({}, {}, {})
     config = merge(entries, args)
     fit, fit_label, fit_base = _fit_table(args, tables, config, job_file)

@@ -27,18 +27,13 @@ import math
 import warnings
 from pathlib import Path
 
-import equinox as eqx
 import numpy as np
 
+from ..assess import Assessment, Cells, assess, check_cells
 from ..io import agg_figure, write_profiles_csv, write_profiles_plot
 from .common import EXAMPLE_JOB, INK_PARAMETERS, Entry, PipeJob, positive, quantity, read_config, resolve
 from .pipe import DEFAULT_POINTS, SOLUTION_FIELDS, notes, profiles, solution_dict, solve, summary_table
 
-#: The cells of the demo when ``[demo.cells]`` gives no mechanics: pub3's (``nozzle_exit.md`` §2).
-DEMO_CELL_MECHANICS = {"shear_modulus": 1000.0, "cell_radius": 8e-6, "w": 1.0, "viscosity_ratio": 1.0}
-DEMO_MECHANICS_SOURCE = "the cells of pub3"
-#: Radial positions of the Roscoe profile, from R_c to A − R_c.
-ROSCOE_POINTS = 41
 #: Rows of the Roscoe table in report.md (every radius is in cells.json).
 REPORT_ROWS = 9
 #: Keys of a cells table ([demo.cells] or the [cells] table of an assessment job).
@@ -85,26 +80,6 @@ def check_output_folder(output, force: bool) -> Path:
 # =========================================================================================== inputs
 
 
-@dataclasses.dataclass(frozen=True)
-class CellInputs:
-    """The cells of an assessment (SI units): survival threshold and Roscoe mechanics."""
-
-    critical_stress: float | None = None  # σ_crit [Pa] (thesis (3.25))
-    spread: float | None = None  # standard deviation of σ_crit [Pa] (thesis (3.27))
-    source: str | None = None  # where the threshold comes from
-    shear_modulus: float = DEMO_CELL_MECHANICS["shear_modulus"]  # µ [Pa]
-    cell_radius: float = DEMO_CELL_MECHANICS["cell_radius"]  # R_c [m]
-    w: float = DEMO_CELL_MECHANICS["w"]  # Mooney–Rivlin weight [-]
-    viscosity_ratio: float = DEMO_CELL_MECHANICS["viscosity_ratio"]  # φ [-]
-    max_offset: float | None = None  # largest radial position of the cell centre [m] (default A − R_c)
-    branch: str = "compressive"  # exit elongation branch
-    points: int = ROSCOE_POINTS
-    mechanics_source: str | None = DEMO_MECHANICS_SOURCE
-
-    def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
 def _bounded(entry: Entry, low: float, high: float | None) -> float:
     value = quantity(entry, "")
     if not (math.isfinite(value) and value >= low and (high is None or value <= high)):
@@ -113,9 +88,7 @@ def _bounded(entry: Entry, low: float, high: float | None) -> float:
     return value
 
 
-def cell_inputs(
-    table: dict, label: str, defaults: CellInputs | None = None, labels: dict | None = None
-) -> CellInputs:
+def cell_inputs(table: dict, label: str, defaults: Cells | None = None, labels: dict | None = None) -> Cells:
     """A cells table (values with units; keys ``CELL_KEYS``) on top of ``defaults``; raises ValueError.
 
     Messages name a value ``labels[key]`` if given (e.g. the command-line option), else ``"{label} {key}"``.
@@ -127,7 +100,7 @@ def cell_inputs(
         raise ValueError(f"{label} has unknown keys {unknown}; valid keys: {', '.join(CELL_KEYS)}")
     if "mu" in table and "shear_modulus" in table:
         raise ValueError(f"{label}: give 'shear_modulus' or its alias 'mu', not both")
-    values = dataclasses.asdict(defaults if defaults is not None else CellInputs())
+    values = dataclasses.asdict(defaults if defaults is not None else Cells())
 
     def entry(key):
         return Entry(table[key], (labels or {}).get(key, f"{label} {key}"))
@@ -161,7 +134,7 @@ def cell_inputs(
         values["mechanics_source"] = None  # the user's own values: no citation
     if values["spread"] is not None and values["critical_stress"] is None:
         raise ValueError(f"{label}: 'spread' needs 'critical_stress'")
-    return CellInputs(**values)
+    return Cells(**values)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,7 +142,7 @@ class AssessmentInputs:
     """Everything :func:`run_assessment` needs; built from a job file and/or command-line options."""
 
     config: dict  # the [ink]/[needle]/[drive]/[solver] entries (name -> Entry), options merged in
-    cells: CellInputs
+    cells: Cells
     fit: dict | None = None  # a fit table (FIT_KEYS), or None
     fit_label: str = "[fit]"
     fit_base: Path | None = None  # folder of relative paths in the fit table
@@ -219,7 +192,7 @@ def run_assessment(inputs: AssessmentInputs, output: Path) -> int:
         config["model"] = Entry("newtonian", "[fit]")
         config["eta"] = Entry(1.0, "[fit]")
     job = resolve(config)
-    _check_cells(inputs.cells, job)
+    check_cells(inputs.cells, job.radius)
     fitted = _fit_ink(inputs.fit, inputs.fit_label, inputs.fit_base) if inputs.fit is not None else None
     if fitted is not None:
         job = _with_fitted_ink(job, fitted)
@@ -234,8 +207,8 @@ def run_assessment(inputs: AssessmentInputs, output: Path) -> int:
         measured_job = resolve(measured)
         comparison = (measured_job, solve(measured_job))
 
-    estimates = _cell_rows(solution, job, inputs.cells)
-    roscoe_results = _roscoe_results(solution, inputs.cells)
+    roscoe_results = assess(solution, inputs.cells, length=job.length)  # the library's pipeline
+    estimates = roscoe_results.estimates
 
     output.mkdir(parents=True, exist_ok=True)
     summary = solution_dict(solution, job)
@@ -495,7 +468,7 @@ def _report(
         for note in notes(measured, measured_job):
             lines += ["", f"Note: {note}."]
 
-    lines += ["", "## Cells", ""] + _cell_lines(solution, job, inputs.cells, estimates)
+    lines += ["", "## Cells", ""] + _cell_lines(inputs.cells, estimates)
     lines += ["", "## Cell deformation and stress (Roscoe theory)", ""]
     lines += _roscoe_report_lines(roscoe_results, inputs.cells)
     lines += [
@@ -520,61 +493,10 @@ def _report(
 
 # =========================================================================================== cells: printing
 
-#: The ``jaxprint.printing`` functions the report uses (it skips the section if any is missing).
-CELL_FUNCTIONS = (
-    "mean_residence_time",
-    "minimum_residence_time",
-    "exit_elongation_rate",
-    "exit_elongational_stress",
-    "critical_radius",
-    "survival_sharp",
-    "survival_gaussian",
-)
 
-
-def _check_cells(cells: CellInputs, job: PipeJob) -> None:
-    """The cell must fit in the needle (Roscoe's local-shear picture needs R_c < A/2)."""
-    radius = job.radius
-    if not cells.cell_radius < 0.5 * radius:
-        raise ValueError(
-            f"cell_radius: {cells.cell_radius * 1e6:g} um must be below half the needle radius "
-            f"({radius * 5e5:g} um) for the Roscoe estimates"
-        )
-    if cells.max_offset is not None and cells.max_offset > radius:
-        raise ValueError(
-            f"max_offset: {cells.max_offset * 1e6:g} um lies outside the needle (radius {radius * 1e6:g} um)"
-        )
-
-
-def _array(value):
-    """A number as a float64 array (so that new values do not recompile the jitted estimates), or None."""
-    return None if value is None else np.asarray(value, dtype=np.float64)
-
-
-def _cell_rows(solution, job: PipeJob, cells: CellInputs):
-    """(key, label, value, unit, source) rows from ``jaxprint.printing``, or a message if it lacks them."""
-    try:
-        from .. import printing
-
-        functions = {name: getattr(printing, name) for name in CELL_FUNCTIONS}
-        return _cell_estimates(
-            functions, solution, *(_array(v) for v in (job.length, cells.critical_stress, cells.spread))
-        )
-    except (ImportError, AttributeError, TypeError) as error:  # printing.py missing, older or changed
-        return f"Cell-level estimates are not available from this version of jaxprint.printing ({error})."
-
-
-def _cell_lines(solution, job: PipeJob, cells, estimates=None) -> list[str]:
-    """Residence time, exit elongation and survival from ``jaxprint.printing``, where it provides them.
-
-    ``cells`` is a :class:`CellInputs` or a ``[demo.cells]``-style table (``critical_stress``, ``spread`` with
-    units).
-    """
-    if isinstance(cells, dict):
-        cells = cell_inputs(cells, "[demo.cells]")
-    rows = _cell_rows(solution, job, cells) if estimates is None else estimates
-    if isinstance(rows, str):
-        return [rows]
+def _cell_lines(cells: Cells, estimates) -> list[str]:
+    """The report's table of printing estimates (``Assessment.estimates`` rows) and the survival note."""
+    rows = estimates
     lines = ["| quantity | value | unit | source |", "|---|---|---|---|"]
     lines += [
         f"| {label} | {float(value):.4g} | {unit} | {source} |" for _, label, value, unit, source in rows
@@ -590,106 +512,7 @@ def _cell_lines(solution, job: PipeJob, cells, estimates=None) -> list[str]:
     return lines
 
 
-@eqx.filter_jit  # one compiled program for all estimates (the survival integrals vmap the pipe quadrature)
-def _cell_estimates(functions, solution, length, critical_stress, spread):
-    f = functions
-    rows = []
-    if length is not None:
-        rows += [
-            (
-                "mean_residence_time",
-                "mean residence time L/u_avg",
-                f["mean_residence_time"](solution, length),
-                "s",
-                "thesis (3.20)",
-            ),
-            (
-                "minimum_residence_time",
-                "shortest residence time L/u_max",
-                f["minimum_residence_time"](solution, length),
-                "s",
-                "thesis (3.20)",
-            ),
-        ]
-    rows += [
-        (
-            "exit_elongation_rate",
-            "exit elongation rate",
-            f["exit_elongation_rate"](solution),
-            "1/s",
-            "thesis (5.15)",
-        ),
-        (
-            "exit_elongational_stress",
-            "exit elongational stress",
-            f["exit_elongational_stress"](solution),
-            "Pa",
-            "pub3 eq. (17)",
-        ),
-    ]
-    if critical_stress is not None:
-        rows += [
-            (
-                "critical_radius",
-                "critical radius",
-                f["critical_radius"](solution, critical_stress),
-                "m",
-                "thesis (3.25)",
-            ),
-            (
-                "survival_sharp",
-                "surviving fraction, sharp threshold",
-                f["survival_sharp"](solution, critical_stress),
-                "-",
-                "thesis (3.21)-(3.25)",
-            ),
-        ]
-        if spread is not None:
-            rows.append(
-                (
-                    "survival_gaussian",
-                    "surviving fraction, Gaussian threshold",
-                    f["survival_gaussian"](solution, critical_stress, spread),
-                    "-",
-                    "thesis (3.28)",
-                )
-            )
-    return rows
-
-
-# =========================================================================================== cells: Roscoe
-
-
-@dataclasses.dataclass(frozen=True)
-class _RoscoeResults:
-    profile: object  # roscoe.NozzleShearProfile at ``cells.points`` radii from R_c to A − R_c
-    peak: object  # roscoe.NozzleShearProfile at the largest offset (pub3 method i)
-    exit: object  # roscoe.NozzleExitEstimate (pub3 method ii)
-
-
-def _roscoe_results(solution, cells: CellInputs) -> _RoscoeResults:
-    radius = float(solution.radius)
-    r = np.linspace(cells.cell_radius, radius - cells.cell_radius, cells.points)
-    numbers = (cells.shear_modulus, cells.cell_radius, cells.w, cells.viscosity_ratio, cells.max_offset)
-    profile, peak, exit_ = _roscoe_compiled(solution, r, *(_array(v) for v in numbers), cells.branch)
-    return _RoscoeResults(profile, peak, exit_)
-
-
-@eqx.filter_jit  # one compiled program for the profile, the maximum and the exit (no per-call dispatch)
-def _roscoe_compiled(solution, r, shear_modulus, cell_radius, w, viscosity_ratio, max_offset, branch):
-    from .. import roscoe
-
-    profile = roscoe.nozzle_shear_profile(
-        solution, r, shear_modulus, w, viscosity_ratio, cell_radius=cell_radius, throw=False
-    )
-    peak = roscoe.maximum_cell_stress(
-        solution, cell_radius, shear_modulus, w, viscosity_ratio, max_offset=max_offset, throw=False
-    )
-    exit_ = roscoe.exit_elongation(solution, shear_modulus, w, branch=branch, throw=False)
-    return profile, peak, exit_
-
-
-def _describe_mechanics(cells: CellInputs, source: bool = True) -> str:
+def _describe_mechanics(cells: Cells, source: bool = True) -> str:
     law = "neo-Hookean" if cells.w == 1 else f"Mooney–Rivlin (w = {cells.w:g})"
     text = (
         f"A {law} cell of shear modulus µ = {cells.shear_modulus:g} Pa and radius R_c = "
@@ -698,18 +521,18 @@ def _describe_mechanics(cells: CellInputs, source: bool = True) -> str:
     return text + (f" ({cells.mechanics_source})" if source and cells.mechanics_source else "")
 
 
-def _roscoe_dicts(results: _RoscoeResults, cells: CellInputs) -> dict:
-    from .roscoe import _exit_dict, _profile_extra, _state_dicts
+def _roscoe_dicts(results: Assessment, cells: Cells) -> dict:
+    from .roscoe import exit_dict, profile_extra, state_dicts
 
-    rows = _state_dicts(results.profile.state, _profile_extra(results.profile))
+    rows = state_dicts(results.profile.state, profile_extra(results.profile))
     for row in rows:
         row["valid"] = bool(row["valid"])
-    peak = _state_dicts(results.peak.state, _profile_extra(results.peak))[0]
+    peak = state_dicts(results.peak.state, profile_extra(results.peak))[0]
     peak["valid"] = bool(peak["valid"])
     return {
         "profile": rows,
         "maximum_cell_stress": peak,
-        "exit_elongation": _exit_dict(results.exit, cells.branch),
+        "exit_elongation": exit_dict(results.exit, cells.branch),
     }
 
 
@@ -718,7 +541,7 @@ def _number(value):
     return value if math.isfinite(value) else None
 
 
-def _cells_json(cells: CellInputs, estimates, results: _RoscoeResults) -> dict:
+def _cells_json(cells: Cells, estimates, results: Assessment) -> dict:
     out = {"inputs": cells.as_dict()}
     if isinstance(estimates, str):
         out["estimates"] = None
@@ -732,7 +555,7 @@ def _cells_json(cells: CellInputs, estimates, results: _RoscoeResults) -> dict:
     return out
 
 
-def _roscoe_report_lines(results: _RoscoeResults, cells: CellInputs) -> list[str]:
+def _roscoe_report_lines(results: Assessment, cells: Cells) -> list[str]:
     profile, peak, exit_ = results.profile, results.peak, results.exit
     lines = [
         f"{_describe_mechanics(cells)}, in the local shear flow of the needle: at its centre's radial position r "
@@ -799,7 +622,7 @@ def _roscoe_report_lines(results: _RoscoeResults, cells: CellInputs) -> list[str
     return lines
 
 
-def _cells_text(estimates, results: _RoscoeResults, cells: CellInputs) -> list[str]:
+def _cells_text(estimates, results: Assessment, cells: Cells) -> list[str]:
     """The cell summary printed by the commands."""
     lines = []
     if not isinstance(estimates, str):
@@ -817,7 +640,7 @@ def _cells_text(estimates, results: _RoscoeResults, cells: CellInputs) -> list[s
     return lines
 
 
-def _write_cells_figure(path: Path, results: _RoscoeResults, cells: CellInputs, radius: float) -> None:
+def _write_cells_figure(path: Path, results: Assessment, cells: Cells, radius: float) -> None:
     profile, peak, exit_ = results.profile, results.peak, results.exit
     state = profile.state
     ok = np.asarray(state.converged)

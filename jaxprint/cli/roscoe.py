@@ -21,12 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # numpy, JAX and pint are imported where they are used: `jaxprint --help` stays light
+    import numpy as np
 
-from .. import roscoe
-from ..io import agg_figure, check_can_write, check_plot_suffix
-from ..units import parse_quantity
+    from .. import roscoe
 
 __all__ = ["add_parser", "run"]
 
@@ -154,6 +154,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _list(text: str, unit: str, name: str) -> np.ndarray:
+    import numpy as np
+
+    from ..units import parse_quantity
+
     items = [item.strip() for item in str(text).split(",")]
     if not items or any(not item for item in items):
         raise ValueError(f"{name}: {text!r} is not a comma-separated list of values")
@@ -161,6 +165,10 @@ def _list(text: str, unit: str, name: str) -> np.ndarray:
 
 
 def _range(text: str, logarithmic: bool) -> np.ndarray:
+    import numpy as np
+
+    from ..units import parse_quantity
+
     parts = str(text).split(":")
     if len(parts) != 3:
         raise ValueError(f"--ca-range: {text!r} must be START:STOP:N, e.g. 0.01:2:50")
@@ -181,14 +189,19 @@ def _range(text: str, logarithmic: bool) -> np.ndarray:
 
 
 def _scalar(text, unit, name, low, high=None) -> float:
+    from ..units import parse_quantity
+
     value = parse_quantity(text, unit, name)
     if not (math.isfinite(value) and value >= low and (high is None or value <= high)):
         valid = f"[{low:g}, inf)" if high is None else f"[{low:g}, {high:g}]"
-        raise ValueError(f"{name}: {text!r} = {value:g} is outside the valid range {valid}")
+        shown = f" {unit}" if unit else ""
+        raise ValueError(f"{name}: {text!r} = {value:g}{shown} is outside the valid range {valid}{shown}")
     return value
 
 
 def positive(text, unit, name) -> float:
+    from ..units import parse_quantity
+
     value = parse_quantity(text, unit, name)
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name}: {text!r} = {value:g} {unit} is outside the valid range (0, inf) {unit}")
@@ -210,7 +223,9 @@ def _number(value):
     return value if math.isfinite(value) else None
 
 
-def _state_dicts(state: roscoe.ShearState, extra=None) -> list[dict]:
+def state_dicts(state: roscoe.ShearState, extra=None) -> list[dict]:
+    import numpy as np
+
     rows = []
     arrays = {name: np.asarray(getattr(state, name)) for name in _STATE_FIELDS}
     degrees = np.asarray(state.inclination_degrees)
@@ -232,6 +247,8 @@ def _state_dicts(state: roscoe.ShearState, extra=None) -> list[dict]:
 
 
 def _table(state: roscoe.ShearState, extra_columns=()) -> list[str]:
+    import numpy as np
+
     columns = [*_SHEAR_COLUMNS, *extra_columns]
     header = "  ".join(f"{name:>{len(fmt.format(0.0))}}" for name, _, fmt in columns)
     lines = [header]
@@ -254,6 +271,10 @@ def _describe_cell(w, phi) -> str:
 
 
 def _plot_curves(path, x, state, xlabel, stress_scale, stress_label, title, overwrite, marker=None):
+    import numpy as np
+
+    from ..io import agg_figure, check_can_write
+
     path = check_can_write(path, overwrite)
     figure = agg_figure(figsize=(9.0, 3.8), layout="constrained")
     left, right = figure.subplots(1, 2, sharex=True)
@@ -283,6 +304,10 @@ def _plot_curves(path, x, state, xlabel, stress_scale, stress_label, title, over
 
 
 def _run_capillary(args, w, phi) -> int:
+    import numpy as np
+
+    from .. import roscoe
+
     if args.mu is not None:
         raise ValueError(
             "--mu: not used with --ca/--ca-range (for stresses in Pa give --fluid-stress with --mu)"
@@ -296,7 +321,7 @@ def _run_capillary(args, w, phi) -> int:
     title = f"Roscoe theory, simple shear: {_describe_cell(w, phi)}"
     if args.json:
         print(
-            json.dumps({"inputs": {"w": w, "viscosity_ratio": phi}, "states": _state_dicts(state)}, indent=2)
+            json.dumps({"inputs": {"w": w, "viscosity_ratio": phi}, "states": state_dicts(state)}, indent=2)
         )
     else:
         print("\n".join([title, "", *_table(state)]))
@@ -309,6 +334,10 @@ def _run_capillary(args, w, phi) -> int:
 
 
 def _run_stress(args, w, phi) -> int:
+    import numpy as np
+
+    from .. import roscoe
+
     if args.mu is None:
         raise ValueError("--fluid-stress needs the cell's shear modulus --mu, e.g. --mu 1kPa")
     mu = positive(args.mu, "Pa", "--mu")
@@ -338,7 +367,7 @@ def _run_stress(args, w, phi) -> int:
     title = f"Roscoe theory, simple shear: {_describe_cell(w, phi)}, mu = {mu:g} Pa"
     if args.json:
         inputs = {"w": w, "viscosity_ratio": phi, "shear_modulus": mu, "shear_rate": rate}
-        print(json.dumps({"inputs": inputs, "states": _state_dicts(state, extra)}, indent=2))
+        print(json.dumps({"inputs": inputs, "states": state_dicts(state, extra)}, indent=2))
     else:
         print("\n".join([title, "", *_table(state, columns)]))
     if args.plot is not None:
@@ -351,6 +380,9 @@ def _run_stress(args, w, phi) -> int:
 
 
 def _run_printing(args, w, phi) -> int:
+    import numpy as np
+
+    from .. import roscoe
     from . import common
     from . import pipe as pipe_command
 
@@ -398,7 +430,7 @@ def _run_printing(args, w, phi) -> int:
     return 0
 
 
-def _profile_extra(profile: roscoe.NozzleShearProfile) -> dict:
+def profile_extra(profile: roscoe.NozzleShearProfile) -> dict:
     return {
         "radial_position": profile.radial_position,
         "fluid_stress": profile.fluid_stress,
@@ -412,7 +444,9 @@ def _profile_extra(profile: roscoe.NozzleShearProfile) -> dict:
     }
 
 
-def _exit_dict(exit_: roscoe.NozzleExitEstimate, branch) -> dict:
+def exit_dict(exit_: roscoe.NozzleExitEstimate, branch) -> dict:
+    import numpy as np
+
     state = exit_.state
     ok = bool(state.converged)
     return {
@@ -441,21 +475,23 @@ def _printing_dict(job, solution, profile, peak, exit_, mu, cell_radius, w, phi,
         "viscosity_ratio": phi,
         "max_offset": _number(peak.radial_position),
     }
-    profile_rows = _state_dicts(profile.state, _profile_extra(profile))
+    profile_rows = state_dicts(profile.state, profile_extra(profile))
     for row in profile_rows:
         row["valid"] = bool(row["valid"])
-    peak_row = _state_dicts(peak.state, _profile_extra(peak))[0]
+    peak_row = state_dicts(peak.state, profile_extra(peak))[0]
     peak_row["valid"] = bool(peak_row["valid"])
     return {
         "inputs": inputs,
         "pipe": pipe_fields,
         "profile": profile_rows,
         "maximum_cell_stress": peak_row,
-        "exit_elongation": _exit_dict(exit_, args.branch),
+        "exit_elongation": exit_dict(exit_, args.branch),
     }
 
 
 def _printing_lines(job, solution, profile, peak, exit_, title, branch) -> list[str]:
+    import numpy as np
+
     lines = [title, job.description, ""]
     lines.append(
         f"needle flow: wall shear stress {float(solution.wall_shear_stress):.5g} Pa, u_max "
@@ -524,8 +560,11 @@ def _stderr():
 
 def run(args: argparse.Namespace) -> int:
     """Run ``jaxprint roscoe`` for parsed arguments; raises ``ValueError`` for bad input (main() reports it)."""
+    from ..io import check_plot_suffix
+    from .common import check_outputs
+
+    check_outputs({"--plot": args.plot}, args.force, inputs={"--config": args.config})  # before computing
     if args.plot is not None:
-        check_can_write(args.plot, args.force)  # refuse before computing anything
         check_plot_suffix(args.plot, "--plot")
     w = _scalar(args.w, "", "--w", 0.0, 1.0)
     phi = _scalar(args.viscosity_ratio, "", "--viscosity-ratio", 0.0)
