@@ -45,6 +45,16 @@ def float_dtype():
     return jnp.dtype(jnp.result_type(float))
 
 
+def as_float(value) -> jax.Array:
+    """``value`` as a floating array, following the input (jaxprint's dtype policy): a floating array keeps
+    its dtype (float32 stays float32 under x64); Python numbers, integers and booleans get JAX's default
+    float (float64 with ``jax_enable_x64``, else float32)."""
+    dtype = getattr(value, "dtype", None)
+    if dtype is not None and jnp.issubdtype(dtype, jnp.floating):
+        return jnp.asarray(value)
+    return jnp.asarray(value, dtype=float_dtype())
+
+
 def warn_if_float32(where: str) -> None:
     """Warn (once per call site) that an accuracy-critical solver runs in single precision."""
     if float_dtype() != jnp.float64:

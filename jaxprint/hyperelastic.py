@@ -19,8 +19,10 @@ the step), while the gradient stays finite and keeps only the volumetric term κ
 element back towards J = 1. Stresses of inverted elements are ``inf`` (the isochoric stress diverges as
 J → 0⁺). :func:`inverted_elements` and :func:`check_mesh_state` report which elements are inverted.
 
-All functions need float64 for accuracy (enable ``jax_enable_x64``); they are pure and work under
-``jit``, ``vmap`` and ``grad``.
+Dtypes follow the inputs (:func:`jaxprint._numerics.as_float`): float32 positions give float32 energies and
+forces, Python numbers JAX's default float. Use float64 (``jax_enable_x64``) for AFM and accuracy work: near
+incompressibility (ν → ½) the volumetric term κ/2 (J − 1)² needs its digits. The functions are pure and work
+under ``jit``, ``vmap`` and ``grad``.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._numerics import check_value, is_concrete
+from ._numerics import as_float, check_value, is_concrete
 from .mesh import ReferenceGeometry
 
 __all__ = [
@@ -71,11 +73,7 @@ __all__ = [
     "per_region",
 ]
 
-_F64 = jnp.float64
-
-
-def _as_float(value) -> jax.Array:
-    return jnp.asarray(value, dtype=_F64)
+_as_float = as_float
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -298,7 +296,7 @@ def forces(positions: jax.Array, geometry: ReferenceGeometry, material: MooneyRi
 
     Forces of vertices shared by several tetrahedra are summed (thesis L2262). Finite for inverted elements.
     """
-    return -jax.grad(total_energy)(jnp.asarray(positions, _F64), geometry, material)
+    return -jax.grad(total_energy)(as_float(positions), geometry, material)
 
 
 def _piola_c(material: MooneyRivlin, F: Mat3) -> Mat3:
@@ -349,7 +347,7 @@ def forces_closed_form(
     ``B = Dm⁻¹``; the per-tetrahedron forces are scattered onto the vertices with ``.at[].add``. Equal to
     :func:`forces` to round-off (the test oracle for the autodiff path, and its speed reference).
     """
-    positions = jnp.asarray(positions, _F64)
+    positions = as_float(positions)
     P = _piola_c(material, _deformation_components(positions, geometry))
     b = geometry.inverse_shape
     v0 = geometry.volume

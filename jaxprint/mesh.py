@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._numerics import check_value, warn_if_float32
+from ._numerics import check_value, float_dtype, warn_if_float32
 
 __all__ = [
     "TetMesh",
@@ -601,8 +601,12 @@ def surface_triangles(points, tetrahedra) -> np.ndarray:
     return faces.astype(np.int32)
 
 
-def reference_geometry(mesh: TetMesh) -> ReferenceGeometry:
-    """Precompute Dm⁻¹, V0 and the surface of ``mesh`` (float64 arrays; needs jax x64 for float64)."""
+def reference_geometry(mesh: TetMesh, dtype=None) -> ReferenceGeometry:
+    """Precompute Dm⁻¹, V0 and the surface of ``mesh``.
+
+    Computed in NumPy float64 and returned as ``dtype`` arrays (default: JAX's default float, float64 with
+    ``jax_enable_x64``; it warns in float32, which the hyperelastic model tolerates only far from
+    incompressibility)."""
     warn_if_float32("jaxprint.mesh.reference_geometry (hyperelastic model)")
     points = np.asarray(mesh.points, np.float64)
     tets = np.asarray(mesh.tetrahedra, np.int64)
@@ -615,7 +619,7 @@ def reference_geometry(mesh: TetMesh) -> ReferenceGeometry:
             "jaxprint.mesh functions (which orient them) or reorder its vertices"
         )
     faces = surface_triangles(points, tets)
-    f64 = jnp.float64
+    f64 = float_dtype() if dtype is None else jnp.dtype(dtype)
     return ReferenceGeometry(
         tetrahedra=jnp.asarray(tets, jnp.int32),
         inverse_shape=jnp.asarray(np.linalg.inv(dm), f64),

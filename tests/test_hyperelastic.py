@@ -579,3 +579,23 @@ def test_inverted_elements_on_mesh(coarse):
         ).block_until_ready()
     ok = jax.jit(lambda y: he.check_mesh_state(y, coarse, throw=True).min_jacobian)(jnp.asarray(X))
     assert float(ok) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_dtype_follows_the_positions():
+    """The dtype policy: float32 positions and a float32 reference geometry give float32 energies and forces
+    (under x64); the float32 forces agree with float64 to float32 precision (1e-3 relative to the largest force
+    for a 10 % stretch: the tetrahedral sums lose ~3 digits of cancellation in float32)."""
+    sphere = mesh.default_sphere(0.3)
+    geometry32 = mesh.reference_geometry(sphere, dtype=jnp.float32)
+    assert geometry32.inverse_shape.dtype == jnp.float32
+    geometry64 = mesh.reference_geometry(sphere)
+    assert geometry64.inverse_shape.dtype == jnp.float64
+    material = he.MooneyRivlin(E=jnp.float32(1000.0), nu=jnp.float32(0.45), w=jnp.float32(0.7))
+    positions = np.asarray(sphere.points) * np.array([1.1, 1.0, 1.0 / 1.1])
+    f32 = he.forces(positions.astype(np.float32), geometry32, material)
+    assert f32.dtype == jnp.float32
+    assert he.total_energy(jnp.asarray(positions, jnp.float32), geometry32, material).dtype == jnp.float32
+    f64 = he.forces(positions, geometry64, he.MooneyRivlin(E=1000.0, nu=0.45, w=0.7))
+    assert f64.dtype == jnp.float64
+    scale = float(jnp.max(jnp.abs(f64)))
+    assert float(jnp.max(jnp.abs(f32 - f64))) < 1e-3 * scale
