@@ -33,6 +33,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Bool, Float
 
 from ._numerics import as_float, check_value, is_concrete
 from .mesh import ReferenceGeometry
@@ -219,7 +220,9 @@ def _deformation_components(positions: jax.Array, geometry: ReferenceGeometry) -
     return tuple(tuple(sum(d[:, k, i] * b[:, k, j] for k in range(3)) for j in range(3)) for i in range(3))
 
 
-def deformation_gradient(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def deformation_gradient(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry
+) -> Float[Array, "n_elements 3 3"]:
     """F = Ds Dm⁻¹ per tetrahedron, (n_tets, 3, 3) (spec §2.1, pub2 eq 20 with [A][B] of eqs 21–22 [R]).
 
     ``positions`` are the current vertex positions y, (n_vertices, 3) [m]; Ds has columns y1 − y4, y2 − y4,
@@ -248,7 +251,7 @@ def _invariants_c(F: Mat3) -> tuple[jax.Array, jax.Array, jax.Array, Mat3]:
     return _det_c(F), _sum_sq(F), _sum_sq(cof), cof
 
 
-def invariants(F: jax.Array) -> Invariants:
+def invariants(F: Float[Array, "*batch 3 3"]) -> Invariants:
     """Invariants of deformation gradients F (..., 3, 3); I and K are computed with J = 1 substituted where
     J <= :data:`COLLAPSED_JACOBIAN` (meaningless there: check ``J``)."""
     F = jnp.asarray(F)
@@ -271,7 +274,7 @@ def _energy_c(material: MooneyRivlin, F: Mat3) -> jax.Array:
     return jnp.where(positive, isochoric + volumetric, volumetric + jnp.inf)
 
 
-def energy_density(material: MooneyRivlin, F: jax.Array) -> jax.Array:
+def energy_density(material: MooneyRivlin, F: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch"]:
     """Strain energy per reference volume U(F) [J/m³] (thesis (2.20)/(2.21)); shape F.shape[:-2].
 
     ``U = μ1/2 (I − 3) + μ2/2 (K − 3) + κ/2 (J − 1)²``. Material leaves broadcast against the batch shape of F
@@ -281,17 +284,23 @@ def energy_density(material: MooneyRivlin, F: jax.Array) -> jax.Array:
     return _energy_c(material, _split(F))
 
 
-def element_energies(positions: jax.Array, geometry: ReferenceGeometry, material: MooneyRivlin) -> jax.Array:
+def element_energies(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry, material: MooneyRivlin
+) -> Float[Array, " n_elements"]:
     """V0_t U(F_t) per tetrahedron, (n_tets,) [J]."""
     return geometry.volume * _energy_c(material, _deformation_components(positions, geometry))
 
 
-def total_energy(positions: jax.Array, geometry: ReferenceGeometry, material: MooneyRivlin) -> jax.Array:
+def total_energy(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry, material: MooneyRivlin
+) -> Float[Array, ""]:
     """Elastic energy W = Σ_t V0_t U(F_t) [J] (pub2 eq 11; ``+inf`` if any element is inverted)."""
     return jnp.sum(element_energies(positions, geometry, material))
 
 
-def forces(positions: jax.Array, geometry: ReferenceGeometry, material: MooneyRivlin) -> jax.Array:
+def forces(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry, material: MooneyRivlin
+) -> Float[Array, "n_vertices 3"]:
     """Elastic vertex forces f = −∂W/∂y, (n_vertices, 3) [N], by ``jax.grad`` (pub2 eq 11, thesis (4.2)).
 
     Forces of vertices shared by several tetrahedra are summed (thesis L2262). Finite for inverted elements.
@@ -327,7 +336,9 @@ def _piola_c(material: MooneyRivlin, F: Mat3) -> Mat3:
     )
 
 
-def first_piola_kirchhoff(material: MooneyRivlin, F: jax.Array) -> jax.Array:
+def first_piola_kirchhoff(
+    material: MooneyRivlin, F: Float[Array, "*batch 3 3"]
+) -> Float[Array, "*batch 3 3"]:
     """Closed-form P = ∂U/∂F (..., 3, 3) [Pa] (spec §1.4 [R]), written with cof F = J F⁻ᵀ:
 
     ``P = μ1 J^(−2/3) F − μ1 (T_C/3) J^(−5/3) cof F + μ2 J^(−4/3) (T_C F − F C)
@@ -364,7 +375,7 @@ def forces_closed_form(
 # --------------------------------------------------------------------------------------------------------
 
 
-def cauchy_stress(material: MooneyRivlin, F: jax.Array) -> jax.Array:
+def cauchy_stress(material: MooneyRivlin, F: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch 3 3"]:
     """Cauchy stress σ (..., 3, 3) [Pa], closed form of thesis (2.27) ((2.26) for w = 1) with B = F Fᵀ:
 
     ``σ = wμ J^(−5/3)(B − ⅓ tr B 1) + κ(J − 1) 1 + (1 − w)μ J^(−7/3)(tr B B − ⅓ tr²B 1 − B² + ⅓ tr B² 1)``.
@@ -400,7 +411,7 @@ def element_cauchy_stress(
     return cauchy_stress(material, deformation_gradient(positions, geometry))
 
 
-def von_mises(stress: jax.Array) -> jax.Array:
+def von_mises(stress: Float[Array, "*batch 3 3"]) -> Float[Array, "*batch"]:
     """Von Mises stress sqrt(3/2 s:s), s = σ − ⅓ tr σ 1 (thesis (4.5), pub3 eq 11) of (..., 3, 3) [Pa].
 
     ``inf`` where σ has non-finite components; the gradient is finite at s = 0 (double where).
@@ -415,7 +426,9 @@ def von_mises(stress: jax.Array) -> jax.Array:
     return jnp.where(finite, root, jnp.inf)
 
 
-def element_von_mises(positions: jax.Array, geometry: ReferenceGeometry, material: MooneyRivlin) -> jax.Array:
+def element_von_mises(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry, material: MooneyRivlin
+) -> Float[Array, " n_elements"]:
     """Per-tetrahedron von Mises stress, (n_tets,) [Pa]."""
     return von_mises(element_cauchy_stress(positions, geometry, material))
 
@@ -447,12 +460,16 @@ def cell_stress(
 # --------------------------------------------------------------------------------------------------------
 
 
-def jacobians(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def jacobians(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry
+) -> Float[Array, " n_elements"]:
     """J = det F = V/V0 of every tetrahedron, (n_tets,)."""
     return _det3(deformation_gradient(positions, geometry))
 
 
-def inverted_elements(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def inverted_elements(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry
+) -> Bool[Array, " n_elements"]:
     """Boolean mask (n_tets,) of inverted or collapsed tetrahedra (J <= :data:`COLLAPSED_JACOBIAN` ≈ 0)."""
     return ~_safe_jacobian(jacobians(positions, geometry))[0]
 
@@ -466,7 +483,9 @@ class MeshState(NamedTuple):
     inverted: jax.Array  # (n_tets,) bool mask
 
 
-def check_mesh_state(positions: jax.Array, geometry: ReferenceGeometry, *, throw: bool = False) -> MeshState:
+def check_mesh_state(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry, *, throw: bool = False
+) -> MeshState:
     """Report inverted tetrahedra; with ``throw=True`` raise if there are any.
 
     With concrete input the error is a ``ValueError`` naming the number of inverted elements, the worst
@@ -495,17 +514,21 @@ def check_mesh_state(positions: jax.Array, geometry: ReferenceGeometry, *, throw
 # --------------------------------------------------------------------------------------------------------
 
 
-def element_volumes(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def element_volumes(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry
+) -> Float[Array, " n_elements"]:
     """Current signed volumes V_t = J_t V0_t of every tetrahedron, (n_tets,) [m³]."""
     return geometry.volume * jacobians(positions, geometry)
 
 
-def volume(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def volume(positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry) -> Float[Array, ""]:
     """Current mesh volume Σ_t V_t [m³]."""
     return jnp.sum(element_volumes(positions, geometry))
 
 
-def inertia_tensor(positions: jax.Array, geometry: ReferenceGeometry) -> tuple[jax.Array, jax.Array]:
+def inertia_tensor(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry
+) -> tuple[Float[Array, "3 3"], Float[Array, " 3"]]:
     """(Θ, M): point-mass inertia tensor of unit density about the centre of mass (pub2 eq 25) and the mass.
 
     ``Θ_ij = Σ_l V_l (r_k r_k δ_ij − r_i r_j)`` with r the centroid of tetrahedron l relative to the centre
@@ -522,7 +545,7 @@ def inertia_tensor(positions: jax.Array, geometry: ReferenceGeometry) -> tuple[j
     return theta, mass
 
 
-def semi_axes(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def semi_axes(positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry) -> Float[Array, " 3"]:
     """Semi-axes (a1 <= a2 <= a3) [m] of the ellipsoid with the same inertia (pub2 eq 26 with the square root
     restored, spec §3.1/§10.3): a_i = sqrt(5/(2M) (θ_j + θ_k − θ_i))."""
     theta, mass = inertia_tensor(positions, geometry)
@@ -533,13 +556,15 @@ def semi_axes(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
 
 
-def taylor_deformation(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def taylor_deformation(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry
+) -> Float[Array, ""]:
     """Taylor deformation D = (a3 − a1)/(a3 + a1) of the inertia ellipsoid (pub2 eqs 23–26, spec §3.1)."""
     a = semi_axes(positions, geometry)
     return (a[2] - a[0]) / (a[2] + a[0])
 
 
-def max_diameter(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def max_diameter(positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry) -> Float[Array, ""]:
     """Largest distance between two surface vertices d_max [m] (spec §3.2)."""
     p = jnp.asarray(positions)[geometry.surface_vertices]
     sq = jnp.sum((p[:, None, :] - p[None, :, :]) ** 2, axis=-1)
@@ -547,14 +572,16 @@ def max_diameter(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array
     return jnp.sqrt(jnp.where(best > 0, best, 1.0)) * (best > 0)
 
 
-def net_strain(positions: jax.Array, geometry: ReferenceGeometry, reference_diameter) -> jax.Array:
+def net_strain(
+    positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry, reference_diameter
+) -> Float[Array, ""]:
     """Net strain Δε = (d_max − d_ref)/d_ref (pub2 eq 29) with d_ref = 2R the reference diameter [m]."""
     check_value("net_strain", "reference_diameter", reference_diameter, low=0.0, low_open=True, unit="m")
     d_ref = _as_float(reference_diameter)
     return (max_diameter(positions, geometry) - d_ref) / d_ref
 
 
-def extents(positions: jax.Array, geometry: ReferenceGeometry) -> jax.Array:
+def extents(positions: Float[Array, "n_vertices 3"], geometry: ReferenceGeometry) -> Float[Array, " 3"]:
     """Axis-aligned extents (max − min of the vertex coordinates along x, y, z), (3,) [m]."""
     p = jnp.asarray(positions)
     return jnp.max(p, axis=0) - jnp.min(p, axis=0)

@@ -41,6 +41,7 @@ from typing import Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Bool, Float, Int
 
 __all__ = [
     "KERNELS",
@@ -89,7 +90,9 @@ def kernel_weights(r: jax.Array, kernel: Kernel) -> jax.Array:
     raise ValueError(f"ibm: parameter 'kernel' = {kernel!r} is not one of {sorted(KERNELS)}")
 
 
-def stencil(positions: jax.Array, shape: tuple[int, int, int], kernel: Kernel) -> tuple[jax.Array, jax.Array]:
+def stencil(
+    positions: Float[Array, "n 3"], shape: tuple[int, int, int], kernel: Kernel
+) -> tuple[Int[Array, "n support"], Float[Array, "n support"]]:
     """Flat node indices and weights of every vertex's kernel support.
 
     Args:
@@ -117,7 +120,9 @@ def stencil(positions: jax.Array, shape: tuple[int, int, int], kernel: Kernel) -
     return jax.lax.stop_gradient(index.reshape(len(positions), -1)), weight
 
 
-def interpolate(field: jax.Array, positions: jax.Array, kernel: Kernel = "trilinear") -> jax.Array:
+def interpolate(
+    field: Float[Array, "components nx ny nz"], positions: Float[Array, "n 3"], kernel: Kernel = "trilinear"
+) -> Float[Array, "n components"]:
     """Interpolate a lattice field to the vertices: ``u(y) = Σ_nodes δ_h(y − x) u(x)``.
 
     Args:
@@ -139,8 +144,11 @@ def interpolate(field: jax.Array, positions: jax.Array, kernel: Kernel = "trilin
 
 
 def spread(
-    forces: jax.Array, positions: jax.Array, shape: tuple[int, int, int], kernel: Kernel = "trilinear"
-) -> jax.Array:
+    forces: Float[Array, "n components"],
+    positions: Float[Array, "n 3"],
+    shape: tuple[int, int, int],
+    kernel: Kernel = "trilinear",
+) -> Float[Array, "components nx ny nz"]:
     """Spread vertex forces onto the lattice as a force density (lattice units, node volume 1).
 
     ``F(x) = Σ_vertices δ_h(x − y) f``: the adjoint of :func:`interpolate`. The total force and (for all three
@@ -164,14 +172,19 @@ def spread(
 
 
 def advect(
-    positions: jax.Array, velocity: jax.Array, kernel: Kernel = "trilinear", dt: float = 1.0
-) -> jax.Array:
+    positions: Float[Array, "n 3"],
+    velocity: Float[Array, "3 nx ny nz"],
+    kernel: Kernel = "trilinear",
+    dt: float = 1.0,
+) -> Float[Array, "n 3"]:
     """One explicit-Euler step of the vertices with the interpolated fluid velocity (spec §3.2):
     ``y ← y + u(y) Δt`` (lattice units; ``velocity`` is ``(3, nx, ny, nz)``, already half-force corrected)."""
     return positions + dt * interpolate(velocity, positions, kernel).astype(positions.dtype)
 
 
-def solid_weight(positions: jax.Array, solid: jax.Array, kernel: Kernel) -> jax.Array:
+def solid_weight(
+    positions: Float[Array, "n 3"], solid: Bool[Array, "nx ny nz"], kernel: Kernel
+) -> Float[Array, " n"]:
     """Per vertex, the kernel weight that falls on non-fluid nodes (0 … 1; ``solid`` is a boolean grid).
 
     Zero while every vertex's support lies in the fluid. A positive value means the cell touches a wall

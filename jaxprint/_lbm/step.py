@@ -23,6 +23,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
 from ..rheology import AbstractInk
 from . import collision as _col
@@ -218,7 +219,12 @@ class Observables(NamedTuple):
 # ============================================================================================ checks
 
 
-def check_structure(config: LBMConfig, params: LBMParams, f, force_field) -> None:
+def check_structure(
+    config: LBMConfig,
+    params: LBMParams,
+    f: Float[Array, " q *grid"],
+    force_field: Float[Array, " dim *grid"] | None,
+) -> None:
     """Structural mistakes raise before (or while) tracing: shapes and presence are static."""
     if not isinstance(params, LBMParams):
         raise ValueError(f"lbm: 'params' must be an LBMParams, got {type(params).__name__}")
@@ -454,7 +460,13 @@ def _run_compiled(config: LBMConfig, num_steps: int, f, params, force_field):
     return f, info
 
 
-def run(config: LBMConfig, f, params: LBMParams, num_steps: int, force_field=None):
+def run(
+    config: LBMConfig,
+    f: Float[Array, " q *grid"],
+    params: LBMParams,
+    num_steps: int,
+    force_field: Float[Array, " dim *grid"] | None = None,
+) -> tuple[Float[Array, " q *grid"], StepDiagnostics | None]:
     """Advance ``num_steps`` steps with ``lax.scan``; returns ``(f, diagnostics)`` where the diagnostics are
     reduced over the steps (min of τ, max of the clipped fraction and of the speed; None with
     ``config.diagnostics=False``). Compiled once per (config, num_steps); differentiable (reverse mode stores
@@ -470,7 +482,9 @@ def run(config: LBMConfig, f, params: LBMParams, num_steps: int, force_field=Non
 # ============================================================================================ helpers
 
 
-def equilibrium(density, velocity) -> jax.Array:
+def equilibrium(
+    density: Float[Array, "*grid"] | float, velocity: Float[Array, " dim *grid"]
+) -> Float[Array, " q *grid"]:
     """Second-order equilibrium populations (Q, grid) for ρ (grid or scalar) and u (D, grid); the lattice
     follows from D (3 → D3Q19, 2 → D2Q9). Krüger et al. 2017 eq. (3.54)."""
     u = jnp.asarray(velocity)
@@ -479,7 +493,11 @@ def equilibrium(density, velocity) -> jax.Array:
     return _equilibrium(rho, u, lat)
 
 
-def initial_state(config: LBMConfig, density=1.0, velocity=None) -> jax.Array:
+def initial_state(
+    config: LBMConfig,
+    density: Float[Array, "*grid"] | float = 1.0,
+    velocity: Float[Array, " dim *grid"] | None = None,
+) -> Float[Array, " q *grid"]:
     """Equilibrium populations at ``density`` (scalar or grid) and ``velocity`` ((D,) or (D, grid); default
     rest), in ``config.dtype``; non-fluid nodes at rest with ρ = 1."""
     lat = config.lattice_constants
@@ -522,7 +540,9 @@ def _moments(f, force):
     return lat, fs, rho, force, _col.velocity(rho, j, force)
 
 
-def macroscopic(f, force=None) -> tuple[jax.Array, jax.Array]:
+def macroscopic(
+    f: Float[Array, " q *grid"], force: Float[Array, " dim *grid"] | None = None
+) -> tuple[Float[Array, "*grid"], Float[Array, " dim *grid"]]:
     """(ρ, u) with the Guo velocity u = (Σ c_i f_i + F/2)/ρ (Guo et al. 2002 eq. (19)); ``force`` is the
     total force density, (D,) or (D, grid), or None."""
     _, _, rho, _, u = _moments(f, force)
@@ -538,7 +558,12 @@ def _half_force_nonequilibrium(f, force):
     return lat, rho, gs
 
 
-def strain_rate(f, relaxation_time, force=None, bulk_relaxation_time=None) -> jax.Array:
+def strain_rate(
+    f: Float[Array, " q *grid"],
+    relaxation_time,
+    force: Float[Array, " dim *grid"] | None = None,
+    bulk_relaxation_time=None,
+) -> Float[Array, "dim dim *grid"]:
     """Strain-rate tensor S = (∇u + ∇uᵀ)/2 (D, D, grid) from the non-equilibrium populations, without finite
     differences (Chai et al. 2011 eq. (17), thesis S-90):
 
@@ -566,14 +591,21 @@ def strain_rate(f, relaxation_time, force=None, bulk_relaxation_time=None) -> ja
     return jnp.stack(rows)
 
 
-def shear_rate(f, relaxation_time, force=None) -> jax.Array:
+def shear_rate(
+    f: Float[Array, " q *grid"], relaxation_time, force: Float[Array, " dim *grid"] | None = None
+) -> Float[Array, "*grid"]:
     """Shear rate γ̇ = sqrt(2 S_dev:S_dev) (thesis (2.6)/S-13 for divergence-free flow) from the
     non-equilibrium populations at the local relaxation time τ (``strain_rate``)."""
     lat, rho, gs = _half_force_nonequilibrium(f, force)
     return _shear_measure(lat, gs, rho) / jnp.asarray(relaxation_time, f.dtype)
 
 
-def observables(config: LBMConfig, f, params: LBMParams, force_field=None) -> Observables:
+def observables(
+    config: LBMConfig,
+    f: Float[Array, " q *grid"],
+    params: LBMParams,
+    force_field: Float[Array, " dim *grid"] | None = None,
+) -> Observables:
     """Local density, velocity, shear rate, relaxation time and viscosity of state ``f``, computed exactly as
     ``step`` computes them (the generalized Newtonian τ by the same implicit solve)."""
     check_structure(config, params, f, force_field)
