@@ -21,6 +21,7 @@ Example::
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 __all__ = ["RESULTS", "invalid_if", "fail_if", "raise_if_failed", "is_successful", "message"]
@@ -41,7 +42,9 @@ class RESULTS(eqx.Enumeration):
     )
     no_steady_state = "No steady state exists for these parameters (the cell stretches without bound)."
     outside_family = "The requested solution branch does not exist for these parameters."
-    unstable = "The lattice Boltzmann run became unstable (non-finite population, density <= 0 or |u| >= c_s)."
+    unstable = (
+        "The lattice Boltzmann run became unstable (non-finite population, density <= 0 or |u| >= c_s)."
+    )
     not_identifiable = "The data do not determine the parameters (singular or ill-conditioned Jacobian)."
 
 
@@ -49,13 +52,21 @@ def invalid_if(result, condition):
     """``result`` with ``RESULTS.invalid_parameter`` wherever the boolean array ``condition`` holds (an earlier
     failure is kept: the first reason wins)."""
     condition = jnp.asarray(condition, bool)
-    return RESULTS.where(condition & (result == RESULTS.successful), RESULTS.invalid_parameter, result)
+    return _where(condition & (result == RESULTS.successful), RESULTS.invalid_parameter, result)
 
 
 def fail_if(result, condition, reason):
     """``result`` with ``reason`` (an item of RESULTS) wherever ``condition`` holds and nothing failed before."""
     condition = jnp.asarray(condition, bool)
-    return RESULTS.where(condition & (result == RESULTS.successful), reason, result)
+    return _where(condition & (result == RESULTS.successful), reason, result)
+
+
+def _where(condition, a, b):
+    """``RESULTS.where`` for a boolean array of any shape (equinox's accepts scalars only); the items broadcast
+    against ``condition``."""
+    if jnp.shape(condition) == () and jnp.shape(a._value) == () and jnp.shape(b._value) == ():
+        return RESULTS.where(condition, a, b)
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(condition, x, y), a, b)
 
 
 def is_successful(result):
@@ -76,4 +87,3 @@ def message(result) -> str:
     index = int(jnp.asarray(result._value).reshape(-1)[0]) if hasattr(result, "_value") else int(result)
     text = RESULTS._index_to_message[index]
     return text or "successful"
-

@@ -635,6 +635,31 @@ def test_diagnostics_report_clipping():
     assert info.min_relaxation_time.dtype == jnp.float32
 
 
+def test_diagnostics_result_under_jit_and_vmap():
+    """StepDiagnostics.result: successful for a quiet run, RESULTS.unstable once the speed reaches c_s or
+    turns NaN (a driven periodic box accelerates by exactly F/ρ per step: 0.05 per step passes c_s ≈ 0.577
+    within 12 steps); vmapped over the force, each member keeps its own result."""
+    from jaxprint.results import RESULTS
+
+    cfg = lbm.LBMConfig((3, 3, 2), lattice="D3Q19", collision="bgk", body_force=True, dtype="float64")
+    f0 = lbm.initial_state(cfg)
+
+    @jax.jit
+    def final(force_x):
+        params = lbm.LBMParams(
+            relaxation_time=0.8, body_force=jnp.stack([force_x, 0.0 * force_x, 0.0 * force_x])
+        )
+        return lbm.run(cfg, f0, params, 16)[1]
+
+    quiet = final(jnp.asarray(1e-6))
+    assert quiet.result == RESULTS.successful and bool(quiet.converged)
+    both = jax.vmap(final)(jnp.asarray([1e-6, 0.05]))
+    assert [bool(x) for x in (both.result == RESULTS.successful)] == [True, False]
+    assert [bool(x) for x in (both.result == RESULTS.unstable)] == [False, True]
+    nan = lbm.StepDiagnostics(jnp.asarray(0.6), jnp.asarray(0.0), jnp.asarray(jnp.nan))
+    assert nan.result == RESULTS.unstable
+
+
 # ============================================================================================ units
 
 

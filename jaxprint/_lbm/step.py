@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..results import RESULTS, fail_if
 from ..rheology import AbstractInk
 from . import collision as _col
 from .boundaries import LinkTables, link_tables, stream
@@ -57,6 +58,9 @@ __all__ = [
     "observables",
     "stream",
 ]
+
+#: The lattice sound speed c_s = 1/sqrt(3) (Mach = |u|/c_s).
+SOUND_SPEED = float(np.sqrt(CS2))
 
 #: sqrt(2)/(2 c_s²): P = _SHEAR_FACTOR |Π̃_dev|/ρ
 _SHEAR_FACTOR = float(np.sqrt(2.0) / (2.0 * CS2))
@@ -189,11 +193,25 @@ class StepDiagnostics(NamedTuple):
         min_relaxation_time: smallest local τ used (after the floor).
         clipped_fraction: fraction of fluid nodes whose τ was clipped to [τ_min, τ_max] (0 for Newtonian).
         max_speed: largest |u| (Mach number = max_speed/c_s); NaN once the run has diverged.
+
+    ``result`` (derived, :class:`jaxprint.results.RESULTS`): ``unstable`` where the speed is non-finite or
+    reaches the lattice sound speed c_s (the run has diverged or left the low-Mach regime the scheme models),
+    else ``successful``; ``converged`` is ``result == RESULTS.successful``. Both work under ``jit``/``vmap``.
     """
 
     min_relaxation_time: jax.Array
     clipped_fraction: jax.Array
     max_speed: jax.Array
+
+    @property
+    def result(self):
+        bad = ~jnp.isfinite(self.max_speed) | (self.max_speed >= SOUND_SPEED)
+        bad = bad | jnp.isnan(self.min_relaxation_time)
+        return fail_if(RESULTS.successful, bad, RESULTS.unstable)
+
+    @property
+    def converged(self):
+        return self.result == RESULTS.successful
 
 
 class Observables(NamedTuple):
