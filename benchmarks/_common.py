@@ -16,6 +16,7 @@ import os
 import platform
 import re
 import subprocess
+import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -58,7 +59,8 @@ def update_markdown(path: Path, section: str, text: str, header: str = NEW_FILE_
 
 
 def jsonable(obj):
-    """Dict keys to ``str``, tuples to lists and NumPy scalars to Python numbers, recursively."""
+    """Dict keys to ``str``, tuples to lists, NumPy and JAX arrays to (nested) lists and NumPy scalars to
+    Python numbers, recursively."""
     import numpy as np
 
     if isinstance(obj, dict):
@@ -67,7 +69,19 @@ def jsonable(obj):
         return [jsonable(v) for v in obj]
     if isinstance(obj, np.generic):
         return obj.item()
+    if isinstance(obj, np.ndarray) or hasattr(obj, "__array__"):  # NumPy and JAX arrays
+        return np.asarray(obj).tolist()
     return obj
+
+
+def generated_note(section: str, date: str, quick: bool = False, numbers: str = "every number is in") -> str:
+    """The italic line under a section's title: when and by which command it was generated, where its numbers
+    are (``benchmarks/results/<section>[_quick].json``), and not to edit it by hand."""
+    flag, suffix = (" --quick", "_quick") if quick else ("", "")
+    return (
+        f"_Generated on {date} by `.venv/bin/python benchmarks/{section}.py{flag} --markdown docs/benchmarks.md`; "
+        f"{numbers} `benchmarks/results/{section}{suffix}.json`. Do not edit between the markers; rerun the script._"
+    )
 
 
 # ============================================================================================ the machine
@@ -120,12 +134,32 @@ def git_state(repo: Path = REPO) -> dict | None:
         return None
 
 
+def _source_name(module: ModuleType) -> str:
+    """``jaxprint/_lbm/units.py`` for ``jaxprint._lbm.units`` (``.../__init__.py`` for a package): unique where
+    bare file names are not (``jaxprint/units.py``, ``jaxprint/_lbm/units.py``)."""
+    path = module.__name__.replace(".", "/")
+    return f"{path}/__init__.py" if Path(module.__file__).name == "__init__.py" else f"{path}.py"
+
+
 def source_hashes(modules: Iterable[ModuleType]) -> dict[str, str]:
-    """File name -> first 16 hex digits of the SHA-256 of each module's source (call it at import time: the
-    library may change between runs)."""
-    return {
-        Path(m.__file__).name: hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16] for m in modules
+    """Source path (from the module name, e.g. ``jaxprint/_lbm/step.py``) -> first 16 hex digits of the SHA-256
+    of each module's source, sorted by path (call it at import time: the library may change between runs)."""
+    hashes = {
+        _source_name(m): hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16]
+        for m in modules
+        if getattr(m, "__file__", None)
     }
+    return dict(sorted(hashes.items()))
+
+
+def library_source_hashes(package: str = "jaxprint") -> dict[str, str]:
+    """:func:`source_hashes` of every module of ``package`` imported so far (call it at import time, after the
+    script's imports): nothing to keep in step when the library's internals move between modules."""
+    return source_hashes(
+        module
+        for name, module in list(sys.modules.items())
+        if name == package or name.startswith(f"{package}.")
+    )
 
 
 #: How each standard ``machine_info`` key is measured (JAX is imported lazily: the scripts set x64 first).
@@ -189,48 +223,141 @@ def machine_info(keys: Sequence[str] = MACHINE_KEYS, **values) -> dict:
 # ============================================================================================ script driver
 
 
-def standard_arguments(parser) -> None:
-    """Add the options every benchmark shares: ``--quick``, ``--markdown FILE``, ``--output FILE``,
-    ``--from-results FILE`` (re-render a saved JSON without measuring)."""
-    parser.add_argument("--quick", action="store_true", help="a smaller, faster run (separate JSON)")
-    parser.add_argument("--markdown", type=Path, help="regenerate this script's section of that file")
+def description(doc: str) -> str:
+    """A script's ``--help`` description: the first paragraph of its docstring."""
+    return doc.strip().split("\n\n")[0]
+
+
+def default_output(section: str, quick: bool = False) -> Path:
+    """``benchmarks/results/<section>.json`` (``<section>_quick.json`` for ``--quick``)."""
+    return REPO / "benchmarks" / "results" / f"{section}{'_quick' if quick else ''}.json"
+
+
+def standard_arguments(
+    parser,
+    section: str | None = None,
+    *,
+    quick: str = "a smaller, faster run (separate JSON)",
+    figure: bool = False,
+    quiet: bool = False,
+) -> None:
+    """Add the options every benchmark shares: ``--quick`` (help text ``quick``), ``--output FILE``,
+    ``--markdown FILE``, ``--from-results FILE`` (re-render a saved JSON without measuring); with ``figure``
+    also ``--figure FILE`` and with ``quiet`` also ``--quiet`` (no progress on stderr). ``section`` names the
+    default files in the help texts."""
+    name = section or "NAME"
+    parser.add_argument("--quick", action="store_true", help=quick)
     parser.add_argument(
-        "--output", type=Path, help="JSON results file (default benchmarks/results/NAME.json)"
+        "--output",
+        type=Path,
+        help=f"JSON results file (default benchmarks/results/{name}.json; with --quick {name}_quick.json)",
     )
-    parser.add_argument("--from-results", type=Path, help="re-render a saved JSON without measuring")
+    parser.add_argument(
+        "--markdown",
+        type=Path,
+        help=f"regenerate this script's section of that file{' (and write the figure)' if figure else ''}",
+    )
+    if figure:
+        parser.add_argument(
+            "--figure", type=Path, help=f"figure path (default figures/{name}.png next to --markdown)"
+        )
+    parser.add_argument(
+        "--from-results",
+        type=Path,
+        help=f"re-render a saved JSON ({'--markdown, --figure' if figure else '--markdown'}) without measuring",
+    )
+    if quiet:
+        parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def measure_or_load(args, section: str, measure: Callable[[], dict], markdown: Callable[[dict], str]) -> dict:
+def argument_parser(doc: str, section: str, **options):
+    """An ``argparse`` parser described by the first paragraph of ``doc``, with :func:`standard_arguments`
+    (``options``: ``quick=``, ``figure=``, ``quiet=``); a script adds its own options to it."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=description(doc))
+    standard_arguments(parser, section, **options)
+    return parser
+
+
+def measure_or_load(
+    args,
+    section: str,
+    measure: Callable[[], dict],
+    markdown: Callable[..., str],
+    *,
+    figure: Callable[[dict, Path], None] | None = None,
+    summary: Callable[[dict], Iterable[str]] | None = None,
+) -> dict:
     """The common tail of a benchmark's ``main``: measure (or load ``--from-results``), write the JSON
-    (``benchmarks/results/<section>[_quick].json`` unless ``--output``), regenerate the Markdown section if
-    ``--markdown`` is given, and print it."""
+    (:func:`default_output` unless ``--output``), regenerate the Markdown section if ``--markdown`` is given.
+
+    The section is rendered from the JSON as written (``json.loads`` of it), so a measured run and a later
+    ``--from-results`` give the same text. With ``figure`` (``figure(results, path)``; the parser needs
+    ``standard_arguments(figure=True)``) the figure goes to ``--figure``, by default ``figures/<section>.png``
+    next to ``--markdown``, and the section is ``markdown(results, link)`` with ``link`` the figure's path
+    relative to the Markdown file (``None`` without one); otherwise ``markdown(results)``. Without ``summary``
+    the section is printed; with it, ``<section>: <wall_time_s> s; results in FILE`` and ``summary(results)``'s
+    lines instead."""
     import json
-    import sys
 
     if args.from_results:
-        results = json.loads(Path(args.from_results).read_text())
+        path = Path(args.from_results)
+        results = json.loads(path.read_text())
     else:
-        results = measure()
-        out = (
-            args.output or REPO / "benchmarks" / "results" / f"{section}{'_quick' if args.quick else ''}.json"
-        )
-        Path(out).write_text(json.dumps(jsonable(results), indent=2))
-        print(f"wrote {out}", file=sys.stderr)
-    text = markdown(results)
-    if args.markdown:
-        update_markdown(args.markdown, section, text)
-    print(text)
+        path = Path(args.output or default_output(section, args.quick))
+        text = json.dumps(jsonable(measure()), indent=1) + "\n"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        print(f"wrote {path}", file=sys.stderr)
+        results = json.loads(text)
+    render = markdown
+    if figure is not None:
+        figure_path = args.figure
+        if figure_path is None and args.markdown:
+            figure_path = Path(args.markdown).parent / "figures" / f"{section}.png"
+        if figure_path is not None:
+            figure(results, Path(figure_path))
+        link = None
+        if figure_path is not None and args.markdown:
+            link = os.path.relpath(Path(figure_path).resolve(), Path(args.markdown).resolve().parent)
+
+        def render(results):
+            return markdown(results, link)
+
+    if args.markdown or summary is None:
+        text = render(results)
+        if args.markdown:
+            update_markdown(args.markdown, section, text)
+    if summary is None:
+        print(text)
+    else:
+        wall = f" {results['wall_time_s']:.0f} s;" if "wall_time_s" in results else ""
+        print(f"{section}:{wall} results in {path}")
+        for line in summary(results):
+            print(line)
     return results
 
 
-def script_main(doc: str, section: str, measure: Callable[[bool], dict], markdown, argv=None) -> int:
+def script_main(
+    doc: str,
+    section: str,
+    measure: Callable[..., dict],
+    markdown: Callable[..., str],
+    argv=None,
+    *,
+    figure: Callable[[dict, Path], None] | None = None,
+    summary: Callable[[dict], Iterable[str]] | None = None,
+    **options,
+) -> int:
     """The whole ``main`` of a benchmark that needs only the standard options: parse ``argv`` with
-    :func:`standard_arguments` (description: the first line of ``doc``) and run :func:`measure_or_load` with
-    ``measure(quick)``."""
-    import argparse
+    :func:`argument_parser` (``options``: ``quick=`` the help text of ``--quick``, ``quiet=True``; ``--figure``
+    with ``figure``) and run :func:`measure_or_load` (``figure``, ``summary``) with ``measure(quick)``, or
+    ``measure(quick, verbose=not quiet)`` with ``quiet=True``."""
+    args = argument_parser(doc, section, figure=figure is not None, **options).parse_args(argv)
 
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
-    standard_arguments(parser)
-    args = parser.parse_args(argv)
-    measure_or_load(args, section, lambda: measure(args.quick), markdown)
+    def run() -> dict:
+        return measure(args.quick, verbose=not args.quiet) if options.get("quiet") else measure(args.quick)
+
+    measure_or_load(args, section, run, markdown, figure=figure, summary=summary)
     return 0

@@ -23,11 +23,8 @@ absolute times across runs. Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import jax
 
@@ -37,13 +34,10 @@ import _common  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.optimize  # noqa: E402
 
-from jaxprint._afm import solver as _afm_solver
 from jaxprint import afm, hyperelastic, mesh  # noqa: E402
+from jaxprint._afm import solver as _afm_solver  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-LIBRARY_SOURCE_SHA256 = _common.source_hashes((afm, _afm_solver, hyperelastic, mesh))
-DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "afm_accuracy.json"
-DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "afm_accuracy_quick.json"
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 SECTION = "afm_accuracy"
 SIZES = (0.3, 0.2, 0.15, 0.12)
 QUICK_SIZES = (0.3, 0.2, 0.15)
@@ -193,36 +187,23 @@ def render(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def measure(quick: bool) -> dict:
+    sizes = QUICK_SIZES if quick else SIZES
+    ws = (1.0,) if quick else (1.0, 0.25)
+    return {
+        "machine": _common.machine_info(
+            (*_common.MACHINE_KEYS, "library_source_sha256"), library_source_sha256=LIBRARY_SOURCE_SHA256
+        ),
+        "load_average": _common.load_average(),
+        "mesh": mesh_study(sizes, ws),
+        "solvers": solver_study(),
+    }
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--output")
-    parser.add_argument("--markdown")
-    parser.add_argument("--from-results")
-    args = parser.parse_args(argv)
-    if args.from_results:
-        results = json.loads(Path(args.from_results).read_text())
-    else:
-        sizes = QUICK_SIZES if args.quick else SIZES
-        ws = (1.0,) if args.quick else (1.0, 0.25)
-        results = {
-            "machine": _common.machine_info(library_source_sha256=LIBRARY_SOURCE_SHA256,
-                                            keys=(*_common.MACHINE_KEYS, "library_source_sha256")),
-            "load_average": _common.load_average(),
-            "mesh": mesh_study(sizes, ws),
-            "solvers": solver_study(),
-        }  # fmt: skip
-        output = (
-            Path(args.output) if args.output else (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
-        )
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_common.jsonable(results), indent=2))
-        print(f"wrote {output}", file=sys.stderr)
-    text = render(results)
-    print(text)
-    if args.markdown:
-        _common.update_markdown(Path(args.markdown), SECTION, text)
-    return 0
+    return _common.script_main(
+        __doc__, SECTION, measure, render, argv, quick="h = 0.3, 0.2, 0.15 (0.15 the reference), w = 1 only"
+    )
 
 
 if __name__ == "__main__":

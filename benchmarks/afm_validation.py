@@ -9,17 +9,16 @@
 
 Plate curves are F = E R² f_w(δ) from the cached master curves (the 6039-tetrahedron simulations of
 ``jaxprint.afm.compress``, scaled exactly, spec §9.5); the probe curve is simulated here with
-``jaxprint.afm.indent`` on the same mesh. Writes ``benchmarks/results/afm_validation.json``,
-``docs/figures/afm_validation.png`` and, with ``--markdown``, the ``afm_validation`` section of a Markdown file.
-Usage: ``.venv/bin/python benchmarks/afm_validation.py [--markdown docs/benchmarks.md] [--quick]``
-(``--quick``: the probe curve on the h = 0.2 mesh, 6 points).
+``jaxprint.afm.indent`` on the same mesh. Writes ``benchmarks/results/afm_validation.json`` (or ``--output``)
+and, with ``--markdown``, the ``afm_validation`` section of that Markdown file and the figure
+``figures/afm_validation.png`` next to it (or ``--figure``). Usage: ``.venv/bin/python
+benchmarks/afm_validation.py [--quick] [--markdown docs/benchmarks.md] [--output FILE] [--figure FILE]
+[--from-results FILE]`` (``--quick``: the probe curve on the h = 0.2 mesh, 6 points, into
+``afm_validation_quick.json``).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from pathlib import Path
 
 import jax
@@ -29,14 +28,12 @@ jax.config.update("jax_enable_x64", True)
 import _common  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxprint._afm import master as _afm_master
 from jaxprint import afm, hyperelastic, mesh  # noqa: E402
+from jaxprint._afm import master as _afm_master  # noqa: E402
 from jaxprint.fit import afm as fit_afm  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 SECTION = "afm_validation"
-OUTPUT = REPO / "benchmarks" / "results" / "afm_validation.json"
-FIGURE = REPO / "docs" / "figures" / "afm_validation.png"
 NU = 0.48
 
 
@@ -86,7 +83,13 @@ def probe_curve(quick: bool) -> dict:
 
 
 def figure(plates: dict, probe: dict, path: Path) -> None:
+    """The three panels (REF52, endothelial cells, hydrogel probe) from the results (lists or arrays)."""
     from jaxprint.io import agg_figure
+
+    def arrays(curves):
+        return {k: (arrays(v) if isinstance(v, dict) else np.asarray(v)) for k, v in curves.items()}
+
+    plates, probe = arrays(plates), arrays(probe)
 
     fig = agg_figure(figsize=(15, 4.6), layout="constrained")
     a, b, c = fig.subplots(1, 3)
@@ -158,37 +161,26 @@ def render(results: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--markdown")
-    args = parser.parse_args(argv)
-    plates = plate_curves()
-    probe = probe_curve(args.quick)
-    results = _common.jsonable(
-        {
-            "machine": _common.machine_info(),
-            "plates": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in plates.items()},
-            "probe": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in probe.items()},
-        }
-    )
-    results["plates"] = {
-        k: (
-            {n: np.asarray(c).tolist() for n, c in v.items()}
-            if isinstance(v, dict) and k != "delta_at_100nN"
-            else v
-        )
-        for k, v in results["plates"].items()
+def measure(quick: bool) -> dict:
+    return {
+        "machine": _common.machine_info(
+            (*_common.MACHINE_KEYS, "library_source_sha256"), library_source_sha256=LIBRARY_SOURCE_SHA256
+        ),
+        "plates": plate_curves(),
+        "probe": probe_curve(quick),
     }
-    OUTPUT.parent.mkdir(parents=True, exist_ok=True)
-    OUTPUT.write_text(json.dumps(results, indent=2))
-    figure(plates, probe, FIGURE)
-    text = render(results)
-    print(text)
-    print(f"wrote {OUTPUT} and {FIGURE}", file=sys.stderr)
-    if args.markdown:
-        _common.update_markdown(Path(args.markdown), SECTION, text)
-    return 0
+
+
+def main(argv=None) -> int:
+    return _common.script_main(
+        __doc__,
+        SECTION,
+        measure,
+        lambda results, link: render(results),
+        argv,
+        figure=lambda results, path: figure(results["plates"], results["probe"], path),
+        quick="the probe curve on the h = 0.2 mesh, 6 points",
+    )
 
 
 if __name__ == "__main__":

@@ -27,11 +27,8 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import jax
 
@@ -44,10 +41,7 @@ import numpy as np  # noqa: E402
 from jaxprint import hyperelastic as he  # noqa: E402
 from jaxprint import mesh  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-LIBRARY_SOURCE_SHA256 = _common.source_hashes((he, mesh))
-DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "hyperelastic_forces.json"
-DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "hyperelastic_forces_quick.json"
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 #: the section of docs/benchmarks.md this script regenerates
 SECTION = "hyperelastic_forces"
 
@@ -176,13 +170,10 @@ def _gmsh_version() -> str:
 
 def markdown_section(results: dict) -> str:
     m = results["machine"]
-    quick = " --quick" if results["quick"] else ""
     lines = [
         "## Hyperelastic forces: jax.grad against the closed form (`benchmarks/hyperelastic_forces.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/hyperelastic_forces.py{quick} --markdown "
-        f"docs/benchmarks.md`; every number is in `benchmarks/results/hyperelastic_forces"
-        f"{'_quick' if results['quick'] else ''}.json`. Do not edit between the markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], results["quick"]),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores available ({m['cpu_count']} in the machine), "
         f"**shared with other jobs and noisy** (load average {results['load_average_start']} at the start, "
@@ -227,34 +218,27 @@ def markdown_section(results: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="h = 0.2 and 0.15 only, fewer rounds (< 30 s)")
-    parser.add_argument("--output", type=Path, default=None, help="JSON results path")
-    parser.add_argument(
-        "--markdown", type=Path, default=None, help=f"regenerate this file's {SECTION} section"
-    )
-    parser.add_argument("--from-results", type=Path, default=None, help="re-render --markdown from this JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    args = parser.parse_args(argv)
-    if args.from_results is not None:
-        output = args.from_results
-        results = json.loads(output.read_text())
-    else:
-        output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
-        results = run_benchmark(args.quick, verbose=not args.quiet)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_common.jsonable(results), indent=1) + "\n")
-    if args.markdown is not None:
-        _common.update_markdown(args.markdown, SECTION, markdown_section(results))
-    print(f"{SECTION}: {results['wall_time_s']:.0f} s; results in {output}")
+def console_summary(results: dict):
+    """The lines printed after a run: time per mesh."""
     for r in results["rows"]:
         t = r["timing"]
-        print(
+        yield (
             f"  h = {r['element_size']}: {r['tetrahedra']} tets, grad {t['forces']['median_us']:.0f} us, "
             f"closed form {t['forces_closed_form']['median_us']:.0f} us ({r['grad_over_closed_form']:.2f}x)"
         )
-    return 0
+
+
+def main(argv=None) -> int:
+    return _common.script_main(
+        __doc__,
+        SECTION,
+        run_benchmark,
+        markdown_section,
+        argv,
+        summary=console_summary,
+        quick="h = 0.2 and 0.15 only, fewer rounds (< 30 s)",
+        quiet=True,
+    )
 
 
 if __name__ == "__main__":

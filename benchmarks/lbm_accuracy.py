@@ -33,11 +33,8 @@ it.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -50,12 +47,7 @@ import numpy as np
 from jaxprint import lbm, pipe
 from jaxprint.rheology import Cross
 
-REPO = Path(__file__).resolve().parents[1]
-LIBRARY_SOURCE_SHA256 = _common.source_hashes(
-    (lbm, pipe, *(sys.modules[name] for name in sorted(sys.modules) if name.startswith("jaxprint._lbm.")))
-)
-DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "lbm_accuracy.json"
-DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "lbm_accuracy_quick.json"
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 #: the section of docs/benchmarks.md this script regenerates
 SECTION = "lbm_accuracy"
 
@@ -329,14 +321,11 @@ def reading(results: dict) -> str:
 
 def markdown_section(results: dict, figure_link: str | None) -> str:
     m = results["machine"]
-    quick = " --quick" if results["quick"] else ""
     p = results["problem"]
     lines = [
         "## Lattice Boltzmann accuracy against time: shear-thinning pipe flow (`benchmarks/lbm_accuracy.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/lbm_accuracy.py{quick} --markdown "
-        f"docs/benchmarks.md`; every number is in `benchmarks/results/lbm_accuracy"
-        f"{'_quick' if results['quick'] else ''}.json`. Do not edit between the markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], results["quick"]),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores available, backend `{m['backend']}`, JAX "
         f"{m['jax']}. **Shared with other jobs and noisy** (load average {results['load_average_start']} at the "
@@ -380,36 +369,17 @@ def markdown_section(results: dict, figure_link: str | None) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="R = 6 and 10 only")
-    parser.add_argument("--output", type=Path, default=None, help="JSON results path")
-    parser.add_argument(
-        "--markdown", type=Path, default=None, help=f"regenerate this file's {SECTION} section"
+    return _common.script_main(
+        __doc__,
+        SECTION,
+        run_benchmark,
+        markdown_section,
+        argv,
+        figure=write_figure,
+        summary=lambda results: (),
+        quick="R = 6 and 10 only",
+        quiet=True,
     )
-    parser.add_argument(
-        "--figure", type=Path, default=None, help="figure (default figures/ next to --markdown)"
-    )
-    parser.add_argument("--from-results", type=Path, default=None, help="re-render --markdown from this JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    args = parser.parse_args(argv)
-    if args.from_results is not None:
-        output = args.from_results
-        results = json.loads(output.read_text())
-    else:
-        output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
-        results = run_benchmark(args.quick, verbose=not args.quiet)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_common.jsonable(results), indent=1) + "\n")
-    figure = args.figure
-    if figure is None and args.markdown is not None:
-        figure = args.markdown.parent / "figures" / "lbm_accuracy.png"
-    if figure is not None:
-        write_figure(results, figure)
-    if args.markdown is not None:
-        link = os.path.relpath(figure.resolve(), args.markdown.resolve().parent) if figure else None
-        _common.update_markdown(args.markdown, SECTION, markdown_section(results, link))
-    print(f"{SECTION}: {results['wall_time_s']:.0f} s; results in {output}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -46,7 +46,6 @@ import json
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import _common  # noqa: E402  (benchmarks/_common.py: this folder is on sys.path)
 import jax
@@ -56,12 +55,7 @@ import numpy as np
 from jaxprint import lbm
 from jaxprint.rheology import Cross
 
-REPO = Path(__file__).resolve().parents[1]
-LIBRARY_SOURCE_SHA256 = _common.source_hashes(
-    (lbm, *(sys.modules[name] for name in sorted(sys.modules) if name.startswith("jaxprint._lbm.")))
-)
-DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "lbm_throughput.json"
-DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "lbm_throughput_quick.json"
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 #: the section of docs/benchmarks.md this script regenerates
 SECTION = "lbm_throughput"
 
@@ -221,21 +215,23 @@ def bandwidth(size: int, dtype: str = "float32", repeats: int = 5) -> dict:
 _LAT = lbm.D3Q19
 
 
+def _signed_sum(values, signs):
+    """Σ sᵢ xᵢ for signs sᵢ in {−1, 0, 1}, as additions and negations only (``None`` if every sign is 0)."""
+    total = None
+    for x, sign in zip(values, signs, strict=True):
+        if sign == 0:
+            continue
+        term = x if sign > 0 else -x
+        total = term if total is None else total + term
+    return total
+
+
 def _moments(fs):
     c = _LAT.c
     rho = fs[0]
     for i in range(1, 19):
         rho = rho + fs[i]
-    j = []
-    for a in range(3):
-        total = None
-        for i in range(19):
-            if c[i, a] == 0:
-                continue
-            term = fs[i] if c[i, a] > 0 else -fs[i]
-            total = term if total is None else total + term
-        j.append(total)
-    return rho, j
+    return rho, [_signed_sum(fs, c[:, a]) for a in range(3)]
 
 
 def _bgk_post(fs, omega, moments):
@@ -251,12 +247,7 @@ def _bgk_post(fs, omega, moments):
     base = 1.0 - 1.5 * usq
     post = []
     for i in range(19):
-        cu = None
-        for a in range(3):
-            if c[i, a] == 0:
-                continue
-            term = u[a] if c[i, a] > 0 else -u[a]
-            cu = term if cu is None else cu + term
+        cu = _signed_sum(u, c[i])
         feq = w[i] * rho * (base if cu is None else base + 3.0 * cu + 4.5 * cu * cu)
         post.append(fs[i] - omega * (fs[i] - feq))
     return post
@@ -497,15 +488,12 @@ def _fmt(x, digits=1):
 
 def markdown_section(results: dict) -> str:
     m = results["machine"]
-    quick = " --quick" if results["quick"] else ""
     bw = {b["size"]: b for b in results["bandwidth"]}
     big = max(bw)
     lines = [
         "## Lattice Boltzmann throughput (`benchmarks/lbm_throughput.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/lbm_throughput.py{quick} --markdown "
-        f"docs/benchmarks.md`; every number is in `benchmarks/results/lbm_throughput"
-        f"{'_quick' if results['quick'] else ''}.json`. Do not edit between the markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], results["quick"]),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores available ({m['cpu_count']} in the machine), "
         f"backend `{m['backend']}` ({', '.join(m['devices'])}), JAX {m['jax']} / jaxlib {m['jaxlib']}. "
@@ -609,8 +597,17 @@ def single(args) -> dict:
     return row
 
 
+def console_summary(results: dict):
+    """The lines printed after a table run: MLUPS per configuration."""
+    for r in results["rows"]:
+        yield (
+            f"  {r['size']}³ {r['collision']} {r['ink']} force={r['body_force']} {r['dtype']} "
+            f"diag={r['diagnostics']}: {r['mlups']:.1f} MLUPS"
+        )
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=_common.description(__doc__))
     parser.add_argument("--size", type=int, default=None, help="one configuration: box of SIZE³ nodes")
     parser.add_argument("--steps", type=int, default=None, help="steps per timed call (default by size)")
     parser.add_argument("--collision", choices=("bgk", "trt", "mrt"), default="bgk")
@@ -620,13 +617,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="timed calls of one configuration")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument("--layout-study", action="store_true", help="only the memory-layout experiment")
-    parser.add_argument("--quick", action="store_true", help="table: 32³ and 64³, fewer rows and rounds")
-    parser.add_argument("--output", type=Path, default=None, help="table: JSON results path")
-    parser.add_argument(
-        "--markdown", type=Path, default=None, help=f"regenerate this file's {SECTION} section"
-    )
-    parser.add_argument("--from-results", type=Path, default=None, help="re-render --markdown from this JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _common.standard_arguments(parser, SECTION, quick="table: 32³ and 64³, fewer rows and rounds", quiet=True)
     args = parser.parse_args(argv)
     if args.layout_study:
         result = layout_study(args.size or 64, args.repeats, verbose=not args.quiet)
@@ -644,22 +635,13 @@ def main(argv=None) -> int:
                 f"{result['mlups']:.2f} MLUPS (compile {result['compile_s']:.1f} s)"
             )
         return 0
-    if args.from_results is not None:
-        output = args.from_results
-        results = json.loads(output.read_text())
-    else:
-        output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
-        results = run_table(args.quick, verbose=not args.quiet)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_common.jsonable(results), indent=1) + "\n")
-    if args.markdown is not None:
-        _common.update_markdown(args.markdown, SECTION, markdown_section(results))
-    print(f"{SECTION}: {results['wall_time_s']:.0f} s; results in {output}")
-    for r in results["rows"]:
-        print(
-            f"  {r['size']}³ {r['collision']} {r['ink']} force={r['body_force']} {r['dtype']} "
-            f"diag={r['diagnostics']}: {r['mlups']:.1f} MLUPS"
-        )
+    _common.measure_or_load(
+        args,
+        SECTION,
+        lambda: run_table(args.quick, verbose=not args.quiet),
+        markdown_section,
+        summary=console_summary,
+    )
     return 0
 
 

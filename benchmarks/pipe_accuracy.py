@@ -40,10 +40,8 @@ finishes in well under a minute and is meant for a smoke test.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -60,10 +58,8 @@ from jaxprint import pipe, rheology  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: the library sources this process imported (hashed at import; the library may change between runs)
-LIBRARY_SOURCE_SHA256 = _common.source_hashes((pipe, rheology, sys.modules["jaxprint._numerics"]))
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 DEFAULT_REFERENCE = REPO / "tests" / "oracles" / "pipe_reference.json"
-DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "pipe_accuracy.json"
-DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "pipe_accuracy_quick.json"
 #: the section of docs/benchmarks.md this script regenerates (``jaxprint bench`` finds scripts by it)
 SECTION = "pipe_accuracy"
 
@@ -967,9 +963,7 @@ def markdown_section(results: dict, figure_link: str | None) -> str:
     lines = [
         "## Pipe solver: accuracy and cost (`benchmarks/pipe_accuracy.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/pipe_accuracy.py"
-        f"{' --quick' if cfg['quick'] else ''} --markdown docs/benchmarks.md`; every number is in "
-        "`benchmarks/results/pipe_accuracy.json`. Do not edit between the markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], cfg["quick"]),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpu_count']} cores ({m['cpus_available']} available, shared "
         f"with other jobs; load average {m['load_average_start']} at the start, {m['load_average_end']} at "
@@ -1131,71 +1125,39 @@ def markdown_section(results: dict, figure_link: str | None) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer cases, settings and repeats (< 60 s)")
-    parser.add_argument(
-        "--output",
-        type=Path,
-        default=None,
-        help=f"JSON results (default {DEFAULT_OUTPUT.relative_to(REPO)}; with --quick "
-        f"{DEFAULT_QUICK_OUTPUT.relative_to(REPO)})",
-    )
-    parser.add_argument(
-        "--markdown",
-        type=Path,
-        default=None,
-        help="regenerate the pipe_accuracy section of this markdown file (and write the figure)",
-    )
-    parser.add_argument(
-        "--figure",
-        type=Path,
-        default=None,
-        help="figure path (default figures/pipe_accuracy.png next to --markdown)",
-    )
-    parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE, help="reference JSON file")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    parser.add_argument(
-        "--from-results",
-        type=Path,
-        default=None,
-        help="do not measure: re-render --markdown/--figure from this results JSON",
-    )
-    args = parser.parse_args(argv)
-
-    if args.from_results is not None:
-        output = args.from_results
-        results = json.loads(output.read_text())
-    else:
-        output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
-        results = run_benchmark(benchmark_config(args.quick), args.reference, verbose=not args.quiet)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_common.jsonable(results), indent=1) + "\n")
-    figure = args.figure
-    if figure is None and args.markdown is not None:
-        figure = args.markdown.parent / "figures" / "pipe_accuracy.png"
-    if figure is not None:
-        write_figure(results, figure)
-    if args.markdown is not None:
-        link = os.path.relpath(figure.resolve(), args.markdown.resolve().parent) if figure else None
-        _common.update_markdown(args.markdown, SECTION, markdown_section(results, link))
-
+def console_summary(results: dict):
+    """The lines printed after a run: the headline settings, the flow-rate rows, the convergence slope."""
     s = results["summary"]
-    print(f"pipe_accuracy: {results['wall_time_s']:.0f} s of measurement; results in {output}")
     for h in s["headline"].values():
-        print(
+        yield (
             f"  {h['label']:32s} max err {h['max_relative_error']:.1e}  "
             f"single {h['single_median_us']:7.1f} µs  warm {_us(h.get('single_warm_median_us')):>6s} µs  "
             f"batch {h['batch_median_us']:7.2f} µs/solve  "
             f"vs 76 ms: {h['speedup_vs_published']['single']:.0f}×"
         )
     for f in s["flow_rate"].values():
-        print(
+        yield (
             f"  flow rate, {f['label']:32s} {f['single_median_us']:7.1f} µs  "
             f"warm {_us(f.get('single_warm_median_us')):>6s} µs, iterations "
             f"{f['iterations_min']}–{f['iterations_max']}, G err ≤ {f['max_pressure_gradient_error']:.1e}"
         )
-    print(f"  piecewise convergence slope {results['convergence']['slope_mean']:.2f}")
+    yield f"  piecewise convergence slope {results['convergence']['slope_mean']:.2f}"
+
+
+def main(argv=None) -> int:
+    parser = _common.argument_parser(
+        __doc__, SECTION, quick="fewer cases, settings and repeats (< 60 s)", figure=True, quiet=True
+    )
+    parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE, help="reference JSON file")
+    args = parser.parse_args(argv)
+    _common.measure_or_load(
+        args,
+        SECTION,
+        lambda: run_benchmark(benchmark_config(args.quick), args.reference, verbose=not args.quiet),
+        markdown_section,
+        figure=write_figure,
+        summary=console_summary,
+    )
     return 0
 
 

@@ -38,9 +38,6 @@ re-renders them without measuring.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -60,17 +57,7 @@ from scipy.special import elliprd  # noqa: E402
 
 from jaxprint import roscoe  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
-LIBRARY_SOURCE_SHA256 = _common.source_hashes(
-    (
-        roscoe,
-        sys.modules["jaxprint._roscoe.shear"],
-        sys.modules["jaxprint._roscoe.jeffery"],
-        sys.modules["jaxprint._roscoe.stress"],
-    )
-)
-DEFAULT_OUTPUT = REPO / "benchmarks" / "results" / "roscoe_accuracy.json"
-DEFAULT_QUICK_OUTPUT = REPO / "benchmarks" / "results" / "roscoe_accuracy_quick.json"
+LIBRARY_SOURCE_SHA256 = _common.library_source_hashes()
 #: the section of docs/benchmarks.md this script regenerates (``jaxprint bench`` finds scripts by it)
 SECTION = "roscoe_accuracy"
 
@@ -445,9 +432,7 @@ def markdown_section(results: dict, figure_link: str | None) -> str:
     lines = [
         "## Roscoe steady shear: accuracy and cost (`benchmarks/roscoe_accuracy.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/roscoe_accuracy.py --markdown docs/benchmarks.md`"
-        f"{' --quick' if results['quick'] else ''}; every number is in `benchmarks/results/roscoe_accuracy.json`. "
-        "Do not edit between the markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], results["quick"]),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores available (shared with other jobs; load "
         f"average {m.get('load_average_start')} at the start, {m.get('load_average_end')} at the end), backend "
@@ -579,42 +564,27 @@ def write_figure(results: dict, path: Path) -> None:
     figure.savefig(path, dpi=130)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer settings, repeats and SciPy points")
-    parser.add_argument("--output", type=Path, default=None, help="JSON results file")
-    parser.add_argument(
-        "--markdown", type=Path, default=None, help="regenerate the roscoe_accuracy section here"
-    )
-    parser.add_argument(
-        "--figure", type=Path, default=None, help="figure path (default figures/ next to --markdown)"
-    )
-    parser.add_argument("--from-results", type=Path, default=None, help="re-render from this results JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    args = parser.parse_args(argv)
-    if args.from_results is not None:
-        output = args.from_results
-        results = json.loads(output.read_text())
-    else:
-        output = args.output or (DEFAULT_QUICK_OUTPUT if args.quick else DEFAULT_OUTPUT)
-        results = run_benchmark(args.quick, verbose=not args.quiet)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(results, indent=1) + "\n")
-    figure = args.figure
-    if figure is None and args.markdown is not None:
-        figure = args.markdown.parent / "figures" / "roscoe_accuracy.png"
-    if figure is not None:
-        write_figure(results, figure)
-    if args.markdown is not None:
-        link = os.path.relpath(figure.resolve(), args.markdown.resolve().parent) if figure else None
-        _common.update_markdown(args.markdown, SECTION, markdown_section(results, link))
-    print(f"roscoe_accuracy: {results['wall_time_s']:.0f} s; results in {output}")
+def console_summary(results: dict):
+    """The lines printed after a run: error and times per solver setting."""
     for r in _rows(results):
-        print(
+        yield (
             f"  {r['label']:38s} max err {r['errors']['max']:.1e}  single {r['single_us']:10.1f} µs  "
             f"curve(w=0.5) {r['curve_ms']['0.5']:10.2f} ms"
         )
-    return 0
+
+
+def main(argv=None) -> int:
+    return _common.script_main(
+        __doc__,
+        SECTION,
+        run_benchmark,
+        markdown_section,
+        argv,
+        figure=write_figure,
+        summary=console_summary,
+        quick="fewer settings, repeats and SciPy points",
+        quiet=True,
+    )
 
 
 if __name__ == "__main__":

@@ -153,10 +153,7 @@ def markdown(results: dict) -> str:
     lines = [
         "## Cell in Couette flow: IBM resolution against Roscoe (`benchmarks/scene_couette.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/scene_couette.py"
-        f"{' --quick' if results['quick'] else ''} --markdown docs/benchmarks.md`; every number is in "
-        f"`benchmarks/results/scene_couette{'_quick' if results['quick'] else ''}.json`. Do not edit between the "
-        "markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], results["quick"]),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores, load {m['load_average']} at the start (shared, "
         f"noisy), JAX {m['jax']} on `{m['backend']}`, LB float32, cell float64.",

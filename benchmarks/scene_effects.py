@@ -16,7 +16,6 @@ It reports ms/step and the ratio to ``newtonian``. Usage: ``.venv/bin/python ben
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
@@ -69,7 +68,7 @@ def _scene_case(cells: bool):
     return call, state, int(np.prod(compiled.config.shape))
 
 
-def measure(rounds: int) -> dict:
+def measure(rounds: int, quick: bool = False) -> dict:
     cases = {
         "newtonian": _scene_case(False),
         "viscosity update": _lbm_case(ink=True),
@@ -100,6 +99,7 @@ def measure(rounds: int) -> dict:
             (*_common.MACHINE_KEYS, "load_average"), load_average=_common.load_average()
         ),
         "grid": [SIZE["length"], SIZE["width"] + 2, SIZE["depth"]],
+        "quick": quick,
         "rounds": rounds,
         "rows": rows,
     }
@@ -110,8 +110,7 @@ def markdown(results: dict) -> str:
     lines = [
         "## Effect selection: the cost of effects a scene does not need (`benchmarks/scene_effects.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/scene_effects.py --markdown docs/benchmarks.md`; "
-        "numbers in `benchmarks/results/scene_effects.json`. Do not edit between the markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], results.get("quick", False), numbers="numbers in"),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores, load {m['load_average']} at the start "
         f"(shared, noisy: compare the ratios, measured interleaved), JAX {m['jax']} on `{m['backend']}`, float32.",
@@ -136,11 +135,12 @@ def markdown(results: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _common.argument_parser(__doc__, SECTION, quick="3 interleaved rounds")
     parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds (--quick: 3)")
-    _common.standard_arguments(parser)
     args = parser.parse_args(argv)
-    _common.measure_or_load(args, SECTION, lambda: measure(3 if args.quick else args.rounds), markdown)
+    _common.measure_or_load(
+        args, SECTION, lambda: measure(3 if args.quick else args.rounds, args.quick), markdown
+    )
     return 0
 
 

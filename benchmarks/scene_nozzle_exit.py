@@ -630,10 +630,7 @@ def markdown(results: dict) -> str:
     lines = [
         "## Nozzle exit: the scene against pub3's estimates (`benchmarks/scene_nozzle_exit.py`)",
         "",
-        f"_Generated on {m['date']} by `.venv/bin/python benchmarks/scene_nozzle_exit.py"
-        f"{' --quick' if quick else ''} --markdown docs/benchmarks.md`; every number (and the time series) is in "
-        f"`benchmarks/results/scene_nozzle_exit{'_quick' if quick else ''}.json`. Do not edit between the "
-        "markers; rerun the script._",
+        _common.generated_note(SECTION, m["date"], quick, numbers="every number (and the time series) is in"),
         "",
         f"**Machine.** {m['cpu_model']}, {m['cpus_available']} cores, load {m['load_average']} at the start and "
         f"{results.get('load_average_end')} at the end (shared), JAX {m['jax']} on `{m['backend']}`, LB float32, "
