@@ -6,9 +6,12 @@ pipe solver ``pipe.solve`` vmapped over the 10 points and jitted — the same lo
 ln Q_model − ln Q_i, the same unconstrained parameters (ln η0, ln K, logit α) and the same starting point
 (``capillary.initial_guess``):
 
-* **jaxprint**: ``capillary.fit`` — optimistix Levenberg–Marquardt compiled into one XLA program, with the
+* **jaxprint**: ``capillary.fit`` — its MINPACK-style scaled trust-region Levenberg–Marquardt
+  (``_least_squares.ScaledLevenbergMarquardt``, an optimistix solver) compiled into one XLA program, with the
   Jacobian from forward-mode autodiff through the solver; the time is the *complete* fit (input checks,
   optimisation, covariance, t intervals, information criteria, identifiability checks, wall shear rates).
+  For reference, the same compiled solve with optimistix's own ``LevenbergMarquardt`` (rtol 1e-8, atol 1e-10:
+  what ``capillary.fit`` used before) is timed too.
 * **SciPy**: ``scipy.optimize.least_squares`` calling the jitted forward model from Python, with a
   finite-difference Jacobian (``"2-point"``): ``method="lm"`` (MINPACK, what pub1 used) at SciPy's default
   tolerances and at tight ones (1e-10, close to jaxprint's rtol), and ``method="trf"`` at the defaults; the
@@ -57,7 +60,12 @@ from jaxprint import io, pipe, rheology  # noqa: E402
 from jaxprint.fit import _least_squares, capillary  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-_DEFAULTS = (_least_squares.DEFAULT_RTOL, _least_squares.DEFAULT_ATOL, _least_squares.DEFAULT_MAX_STEPS)
+_DEFAULTS = (
+    _least_squares.DEFAULT_FTOL,
+    _least_squares.DEFAULT_XTOL,
+    _least_squares.DEFAULT_GTOL,
+    _least_squares.DEFAULT_MAX_STEPS,
+)
 DATA = REPO / "examples" / "alginate_capillary_synthetic.csv"
 DENSITY = 1000.0  # kg/m^3, as the CSV header says
 RADIUS, LENGTH = 275.5e-6, 28e-3
@@ -139,7 +147,8 @@ def count_jaxprint(data, reference) -> dict:
     z0 = jnp.asarray([p.to_unconstrained(float(start[p.name])) for p in PARAMETERS])
     jax.block_until_ready(solve(z0, arrays))  # compile (the callbacks of this call are discarded)
     _COUNTS.update(residual=0, jvp=0)
-    z, _, steps, _, _ = jax.block_until_ready(solve(z0, arrays))
+    solution = jax.block_until_ready(solve(z0, arrays))
+    z, steps = solution.z, solution.steps
     jax.effects_barrier()
     theta = {p.name: float(p.to_physical(z[i])) for i, p in enumerate(PARAMETERS)}
     return {
@@ -147,8 +156,8 @@ def count_jaxprint(data, reference) -> dict:
         "model_evaluations": _COUNTS["residual"],
         "jacobian_vector_products": _COUNTS["jvp"],
         "same_optimum_as_timed_fit": all(abs(theta[n] / reference.params[n] - 1) < 1e-10 for n in NAMES),
-        "after_optimiser": "one residual and one Jacobian (p = 3 JVPs) for the covariance (in the same compiled "
-        "program as the solve, so included in the counts), one batch of wall shear rates",
+        "after_optimiser": "none for the covariance (the residual and Jacobian at the optimum come from the "
+        "solver's state), one batch of wall shear rates",
     }
 
 
@@ -164,6 +173,23 @@ def _log_flow_rate(z, gradient, radius):
 
 
 _log_flow_rate_jacobian = jax.jit(jax.jacfwd(_log_flow_rate))
+
+
+def _optimistix_lm_solve():
+    """Jitted optimistix ``LevenbergMarquardt`` solve of the same residual (the optimiser jaxprint used before):
+    returns (z, steps)."""
+    import optimistix as optx
+
+    def residual(z, args):
+        return _PLAIN_RESIDUAL(_least_squares._physical(PARAMETERS, z), args)
+
+    @jax.jit
+    def solve(z0, args):
+        solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10)
+        sol = optx.least_squares(residual, solver, z0, args=args, max_steps=200, throw=False)
+        return sol.value, sol.stats["num_steps"]
+
+    return solve
 
 
 class ScipyProblem:
@@ -293,15 +319,18 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
     z0_jax = jnp.asarray(z0)
     jax.block_until_ready(solve(z0_jax, arrays))  # the same executable as capillary.fit's (cached)
 
+    old_solve = _optimistix_lm_solve()
     jobs = {
         "jaxprint": lambda: jaxprint_fit(data),
         "jaxprint_optimiser_only": lambda: jax.block_until_ready(solve(z0_jax, arrays)),
+        "optimistix_lm_optimiser_only": lambda: jax.block_until_ready(old_solve(z0_jax, arrays)),
     }
     jobs.update(
         {name: (lambda o=options: scipy_fit(data, z0, o)) for name, options in SCIPY_VARIANTS.items()}
     )
     outcome = {name: job() for name, job in jobs.items()}  # warm-up, and the results compared below
-    optimiser_z = np.asarray(outcome["jaxprint_optimiser_only"][0])
+    optimiser_z = np.asarray(outcome["jaxprint_optimiser_only"].z)
+    old_z, old_steps = (np.asarray(x) for x in outcome["optimistix_lm_optimiser_only"])
     seconds = {name: [] for name in jobs}
     _log(f"timing {len(jobs)} variants round-robin, {rounds} rounds ...", verbose)
     order = list(jobs)
@@ -315,7 +344,7 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
     ours = _stats(seconds["jaxprint"])
     variants = {
         "jaxprint": {
-            "label": "jaxprint `capillary.fit` (optimistix LM in one XLA program, autodiff Jacobian)",
+            "label": "jaxprint `capillary.fit` (scaled trust-region LM in one XLA program, autodiff Jacobian)",
             **ours,
             "params": fit.params,
             "stderr": fit.stderr,
@@ -335,6 +364,17 @@ def run_benchmark(quick: bool, verbose: bool = True) -> dict:
         "max_relative_difference": max(
             abs(float(p.to_physical(optimiser_z[i])) / fit.params[p.name] - 1.0)
             for i, p in enumerate(PARAMETERS)
+        ),
+    }
+    before = _stats(seconds["optimistix_lm_optimiser_only"])
+    variants["optimistix_lm_optimiser_only"] = {
+        "label": "the same compiled solve with optimistix's `LevenbergMarquardt` (rtol 1e-8, atol 1e-10; before)",
+        **before,
+        "iterations": int(old_steps),
+        "time_ratio_to_jaxprint": before["median_ms"] / ours["median_ms"],
+        "time_ratio_to_optimiser_only": before["median_ms"] / only["median_ms"],
+        "max_relative_difference": max(
+            abs(float(p.to_physical(old_z[i])) / fit.params[p.name] - 1.0) for i, p in enumerate(PARAMETERS)
         ),
     }
     for name in SCIPY_VARIANTS:
@@ -418,7 +458,8 @@ def markdown_section(results: dict) -> str:
         f"first and then timed round-robin over {results['rounds']} rounds; medians (interquartile range). "
         "*Model evaluations* count calls of the forward model (all 10 points), finite-difference calls included; "
         "jaxprint's are counted in a tapped copy of the same fit and its Jacobians are forward-mode "
-        "Jacobian–vector products (*JVPs*, one per parameter and step plus one).",
+        "Jacobian–vector products (*JVPs*, one per parameter at the start and at every step; the residual and "
+        "Jacobian at the optimum come from the solver's state, not from extra evaluations).",
         "",
         "| variant | ms per fit | × jaxprint | iterations | model evaluations | max. parameter difference to jaxprint | in standard errors |",
         "|---|---|---|---|---|---|---|",
@@ -431,6 +472,13 @@ def markdown_section(results: dict) -> str:
         f"{alone['time_ratio_to_jaxprint']:.2f} | {alone['iterations']} | same | "
         f"{alone['max_relative_difference']:.0e} | — |"
     )
+    old = v.get("optimistix_lm_optimiser_only")
+    if old is not None:
+        lines.append(
+            f"| {old['label']} | {_ms(old['median_ms'])} ({_ms(old['q25_ms'])}–{_ms(old['q75_ms'])}) | "
+            f"{old['time_ratio_to_jaxprint']:.2f} | {old['iterations']} | — | "
+            f"{old['max_relative_difference']:.0e} | — |"
+        )
     for name in SCIPY_VARIANTS:
         s = v[name]
         evaluations = f"{s['model_evaluations']}"
@@ -449,8 +497,8 @@ def markdown_section(results: dict) -> str:
         f"forward-model call costs {_ms(results['forward_model_call']['median_ms'])} ms from Python and one "
         f"jitted autodiff Jacobian {_ms(results['forward_jacobian_call']['median_ms'])} ms on this machine. The "
         f"first jaxprint fit in a fresh process took {results['first_jaxprint_fit_s']:.1f} s, nearly all of it "
-        "XLA compilation (paid once per process and model; the `jaxprint fit capillary` command pays it on "
-        "every run); compiling SciPy's forward model and Jacobian took "
+        "XLA compilation (paid once per process and model, unless JAX's persistent compilation cache already "
+        "holds it); compiling SciPy's forward model and Jacobian took "
         f"{results['scipy_forward_compile_s']:.1f} s.",
         "",
         _headline(results),
@@ -481,6 +529,19 @@ def _headline(results: dict) -> str:
         "errors; "
         f"{v['scipy_lm_tight']['max_relative_difference']:.1e} with SciPy's tolerances at 1e-10)."
     )
+    old = v.get("optimistix_lm_optimiser_only")
+    if old is not None:
+        text += (
+            f" The compiled solve alone takes {_ms(alone['median_ms'])} ms in {alone['iterations']} steps; the "
+            f"same solve with optimistix's `LevenbergMarquardt` (what jaxprint used before) takes "
+            f"{_ms(old['median_ms'])} ms in {old['iterations']} steps ({old['time_ratio_to_optimiser_only']:.1f}× "
+            "longer): it damps with λ·I in the raw parameters from λ = 1, lets the damping fall only after steps "
+            "within 1 % of the predicted reduction, and stops only after an accepted step that changes every "
+            "residual by less than its tolerance; jaxprint's solver scales the Jacobian's columns, updates a "
+            "trust region by Moré's rule and stops on MINPACK's relative-reduction test. The remaining "
+            f"{_ms(ours['median_ms'] - alone['median_ms'])} ms of the complete fit are the checks and statistics "
+            "around the solve."
+        )
     if ratio < 1:
         text += (
             f" The difference is not the Jacobian (SciPy with jaxprint's autodiff Jacobian takes "
@@ -522,7 +583,7 @@ def main(argv=None) -> int:
             if name == "jaxprint"
             else f"  {s['time_ratio_to_jaxprint']:.2f}x, max rel diff {s['max_relative_difference']:.1e}"
         )
-        print(f"  {name:28s} {s['median_ms']:8.2f} ms  evaluations {s['model_evaluations']}{ratio}")
+        print(f"  {name:28s} {s['median_ms']:8.2f} ms  evaluations {s.get('model_evaluations', '-')}{ratio}")
     print(f"  first jaxprint fit (with compilation) {results['first_jaxprint_fit_s']:.1f} s")
     return 0
 

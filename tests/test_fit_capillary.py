@@ -14,6 +14,7 @@ point counts are used only with the closed-form Newtonian and power-law inks, wh
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +24,7 @@ import scipy.stats
 
 from jaxprint import pipe, rheology
 from jaxprint.fit import capillary
+from jaxprint.results import RESULTS
 
 # pub1 §3 / pipe.md §4.5: 21G blunt cannula, Δp = 20 … 200 kPa in 20 kPa steps, capillary Cross-3 fit
 RADIUS = 275.5e-6
@@ -612,3 +614,178 @@ def test_bad_input_raises_value_error_naming_the_parameter(kwargs, match):
     q = arguments.pop("flow_rate")
     with pytest.raises(ValueError, match=match):
         capillary.fit(dp, q, **arguments)
+
+
+# ======================================================================= optimiser: MINPACK, results, refusals
+
+
+def test_fit_reaches_minpacks_optimum_in_as_few_steps():
+    # The bundled data set (the benchmark's problem, docs/benchmarks.md fit_capillary): SciPy's MINPACK LM at
+    # tolerances 1e-15 on the same forward model, the same residuals, the same unconstrained variables and the
+    # same start, with the jitted autodiff Jacobian, is the reference optimum.
+    import scipy.optimize
+
+    from jaxprint import io
+    from jaxprint.fit import _least_squares
+
+    table = io.read_capillary_csv(
+        Path(__file__).resolve().parents[1] / "examples" / "alginate_capillary_synthetic.csv"
+    )
+    q = table.mass_flow_rate / 1000.0
+    fit = capillary.fit(table.pressure_drop, q, radius=RADIUS, length=LENGTH)
+    data = capillary._prepare(table.pressure_drop, q, None, None, RADIUS, LENGTH, None)
+    parameters = capillary.MODELS["cross"]
+    start = capillary.initial_guess("cross", data)
+    z0 = np.array([p.to_unconstrained(start[p.name]) for p in parameters])
+    arrays = {k: jnp.asarray(v) for k, v in data.items()} | {"scale": jnp.asarray(1.0)}
+    residual_fn = capillary._residual_function("cross", "log", False)
+
+    @jax.jit
+    def residual(z):
+        return residual_fn(_least_squares._physical(parameters, z), arrays)
+
+    jacobian = jax.jit(jax.jacfwd(residual))
+    ref = scipy.optimize.least_squares(
+        lambda z: np.asarray(residual(jnp.asarray(z))),
+        z0,
+        jac=lambda z: np.asarray(jacobian(jnp.asarray(z))),
+        method="lm",
+        ftol=1e-15,
+        xtol=1e-15,
+        gtol=1e-15,
+    )
+    theta = {p.name: p.value(ref.x[i]) for i, p in enumerate(parameters)}
+    # the same optimum: 1e-8 relative in the parameters (observed 2e-9; their standard errors are 1e-3…5e-2
+    # relative, so this is < 1e-5 standard errors) and the same cost to 1e-11 (observed 2e-13)
+    assert max(relative_errors(fit.params, theta).values()) <= 1e-8, (fit.params, theta)
+    assert fit.result.rss <= 2 * ref.cost * (1 + 1e-11)
+    assert fit.result.converged and fit.result.result == RESULTS.successful
+    # and as few steps as MINPACK at its default tolerances (5 Jacobians there; observed 5 steps here,
+    # i.e. 6 evaluations of r and J, against optimistix's 17 before)
+    assert fit.result.iterations <= 5, fit.result.iterations
+
+
+def _power_law_data(pressures, seed=1):
+    q = flow_rates(make_ink("power-law", {"m": 37.0, "n": 0.32}), pressures)
+    return {
+        "pressure_drop": jnp.asarray(pressures),
+        "flow_rate": jnp.asarray(noisy(q, 0.03, seed)),
+        "radius": jnp.full(np.shape(pressures), RADIUS),
+        "length": jnp.full(np.shape(pressures), LENGTH),
+        "scale": jnp.asarray(1.0),
+    }
+
+
+def test_least_squares_core_results_under_jit_and_vmap():
+    from jaxprint.fit import _least_squares
+
+    residual = capillary._residual_function("power-law", "log", False)
+    parameters = capillary.MODELS["power-law"]
+    z0 = jnp.asarray([math.log(30.0), 0.0])
+    # three data sets in one vmapped, jitted call: a good one, one with a single pressure (ln m and n trade
+    # off exactly: rank-1 Jacobian) and one with negative flow rates (ln Q is NaN: nothing to fit)
+    good = _power_law_data(PRESSURES)
+    single = _power_law_data(np.full(10, 100e3))
+    negative = dict(good, flow_rate=-good["flow_rate"])
+    batch = jax.tree_util.tree_map(lambda *x: jnp.stack(x), good, single, negative)
+
+    def core(data, max_steps):
+        return _least_squares.least_squares_core(residual, parameters, z0, data, max_steps=max_steps)
+
+    solved = jax.jit(jax.vmap(lambda d: core(d, 200)))(batch)
+    np.testing.assert_array_equal(np.asarray(solved.result == RESULTS.successful), [True, False, False])
+    np.testing.assert_array_equal(np.asarray(solved.result == RESULTS.not_identifiable), [False, True, False])
+    np.testing.assert_array_equal(np.asarray(solved.result == RESULTS.nonfinite), [False, False, True])
+    np.testing.assert_array_equal(np.asarray(solved.converged), [True, False, False])
+    assert int(solved.steps[2]) == 0  # a non-finite start stops at once
+    # the batched fit is the single one (same program, same steps); a budget of one step is not enough
+    one = jax.jit(lambda d: core(d, 200))(good)
+    np.testing.assert_allclose(solved.z[0], one.z, rtol=1e-12)
+    assert int(solved.steps[0]) == int(one.steps)
+    short = jax.jit(lambda d: core(d, 1))(good)
+    assert bool(short.result == RESULTS.max_steps_reached) and int(short.steps) == 1
+    # throw=True raises at run time, inside jit, with the failing item's message
+    with pytest.raises(Exception, match="do not determine the parameters"):
+        jax.block_until_ready(
+            jax.jit(lambda d: _least_squares.least_squares_core(residual, parameters, z0, d, throw=True).z)(
+                single
+            )
+        )
+    # and the Python-level fit carries the same vocabulary: result, converged derived from it, throw=
+    fitted = _least_squares.least_squares(residual, parameters, {"m": 30.0, "n": 0.5}, single, profile=False)
+    assert fitted.result == RESULTS.not_identifiable and not fitted.converged
+    assert math.inf in fitted.stderr.values()
+    with pytest.raises(Exception, match="do not determine the parameters"):
+        _least_squares.least_squares(
+            residual, parameters, {"m": 30.0, "n": 0.5}, single, profile=False, throw=True
+        )
+
+
+def test_model_evaluation_under_jit_and_vmap(cross_flow):
+    # the residual of a capillary fit is a pure function of (parameters, data): vmapped over parameter sets
+    # it equals the loop, and the fitted ink reproduces the noise-free data (zero residual)
+    residual = capillary._residual_function("cross", "log", False)
+    data = {
+        "pressure_drop": jnp.asarray(PRESSURES),
+        "flow_rate": jnp.asarray(cross_flow),
+        "radius": jnp.full(10, RADIUS),
+        "length": jnp.full(10, LENGTH),
+    }
+    sets = {k: jnp.asarray([v, v * 1.1, v * 0.9]) for k, v in CROSS.items()}
+    batched = jax.jit(jax.vmap(residual, in_axes=(0, None)))(sets, data)
+    for i in range(3):
+        single = residual({k: v[i] for k, v in sets.items()}, data)
+        # 1e-13 absolute in ln Q (|ln Q| ≈ 20): a few ulps, from the order of operations under jit/vmap
+        np.testing.assert_allclose(batched[i], single, rtol=0, atol=1e-13)
+    assert float(jnp.max(jnp.abs(batched[0]))) <= 1e-12  # the truth reproduces its own data
+    assert float(jnp.min(jnp.abs(batched[1]))) > 1e-3  # and another ink does not
+
+
+def test_data_no_fluid_can_produce_are_refused_up_front():
+    q = flow_rates(make_ink("power-law", POWER_LAW), PRESSURES)
+    # all rows identical: one measurement repeated
+    with pytest.raises(ValueError, match=r"all 10 rows are identical \(pressure_drop = 100000 Pa, flow_rate"):
+        capillary.fit(np.full(10, 100e3), np.full(10, q[4]), radius=RADIUS, length=LENGTH)
+    # the flow rate falling as the pressure rises (the columns reversed): the rows and columns are named
+    with pytest.raises(
+        ValueError,
+        match=r"falls as the pressure rises: row \d+ \(pressure_drop = .* and row \d+ .*'pressure_drop' and 'flow_rate'",
+    ):
+        capillary.fit(PRESSURES, q[::-1], radius=RADIUS, length=LENGTH)
+    # ... also as mass flow (then the mass-flow column and its values are named), and with a sigma column
+    with pytest.raises(
+        ValueError, match=r"row 4 \(pressure_drop = 80000 Pa, mass_flow_rate = .* kg/s\) and row 5"
+    ):
+        swapped = q.copy()
+        swapped[3], swapped[4] = q[4] * 1.2, q[3]  # row 5 below row 4
+        capillary.fit(PRESSURES, mass_flow_rate=swapped * 1000, density=1000.0, radius=RADIUS, length=LENGTH)
+    # a flow that does not rise overall although no single step falls by more than the noise allowance
+    flat = q[0] * np.exp(-0.05 * np.arange(10))
+    with pytest.raises(ValueError, match="does not rise with the pressure: row 1 .* row 10"):
+        capillary.fit(PRESSURES, flat, radius=RADIUS, length=LENGTH)
+    # fewer distinct pressures than parameters: repeated pressures are scatter, not shape
+    with pytest.raises(ValueError, match="only 2 different pressure drop"):
+        capillary.fit(np.repeat([50e3, 100e3], 5), np.repeat(q[[2, 4]], 5), radius=RADIUS, length=LENGTH)
+    # the model-free evaluation refuses the same data
+    with pytest.raises(ValueError, match="falls as the pressure rises"):
+        capillary.rabinowitsch(PRESSURES, q[::-1], radius=RADIUS, length=LENGTH)
+    # what stays allowed: a fall within the noise allowance (a factor 2 without sigma) between close pressures,
+    # repeated pressures, and
+    # the same pressures on two needles (each needle is checked on its own)
+    data = capillary.CapillaryData(
+        pressure_drop=np.r_[PRESSURES, 101e3],
+        flow_rate=np.r_[q, q[4] * 0.95],
+        radius=np.full(11, RADIUS),
+        length=np.full(11, LENGTH),
+    )
+    capillary.check_fluid_data(data, 3)
+    with_sigma = capillary.CapillaryData(data, sigma=0.01 * data["flow_rate"])
+    with pytest.raises(ValueError, match="row 5 .* row 11"):  # a 5 % fall is 3.5 combined sigma at 1 %
+        capillary.check_fluid_data(with_sigma, 3)
+    two = capillary.CapillaryData(
+        pressure_drop=np.tile(PRESSURES[:5], 2),
+        flow_rate=np.r_[q[:5], 3 * q[:5]],
+        radius=np.repeat([RADIUS, 1.3 * RADIUS], 5),
+        length=np.full(10, LENGTH),
+    )
+    capillary.check_fluid_data(two, 3)

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxprint import printing, rheology
 from jaxprint.fit import rotational, survival
+from jaxprint.results import RESULTS
 
 # pub1 §3 (pipe.md §4.5): cone–plate at γ̇ = 0.01 … 100 1/s; the cone–plate Cross fit (7.9 Pa s, 17.8 1/s, 0.74)
 SHEAR_RATES = np.geomspace(0.01, 100.0, 13)
@@ -136,6 +139,8 @@ def test_rotational_warns_when_the_power_law_region_is_missing():
     assert any("do not reach the power-law region" in w for w in result.warnings), result.warnings
     # K and α are not determined at all (the data do not move the fit along them): infinite standard errors,
     # "poorly constrained" warnings and profile intervals that reach the ends of their ranges
+    # the result says so too: not identifiable (a singular Jacobian), hence not "converged"
+    assert result.result.result == RESULTS.not_identifiable and not result.result.converged
     for k, end in (("K", (0.0, None)), ("alpha", (0.0, 1.0))):
         assert result.stderr[k] == math.inf, result.summary()
         assert any(w.startswith(f"{k} is poorly constrained") for w in result.warnings)
@@ -274,3 +279,37 @@ def test_survival_bad_input_raises_value_error_naming_the_parameter(kwargs, matc
     stress, viability = arguments.pop("max_stress"), arguments.pop("viability")
     with pytest.raises(ValueError, match=match):
         survival.fit(stress, viability, **arguments)
+
+
+def test_rotational_model_evaluation_and_core_under_jit_and_vmap():
+    # the residual of a rotational fit vmapped over parameter sets equals the loop and is zero at the truth
+    from jaxprint.fit import _least_squares, capillary
+
+    residual = rotational._residual_function("cross", "log", False)
+    data = {"shear_rate": jnp.asarray(SHEAR_RATES), "viscosity": jnp.asarray(viscosities("cross", CROSS))}
+    sets = {k: jnp.asarray([v, 1.2 * v, 0.8 * v]) for k, v in CROSS.items()}
+    batched = jax.jit(jax.vmap(residual, in_axes=(0, None)))(sets, data)
+    for i in range(3):
+        # 1e-13 absolute in ln η: a few ulps, from the order of operations under jit/vmap
+        np.testing.assert_allclose(
+            batched[i], residual({k: v[i] for k, v in sets.items()}, data), rtol=0, atol=1e-13
+        )
+    assert float(jnp.max(jnp.abs(batched[0]))) <= 1e-13
+    # the least-squares core fits two noisy curves in one vmapped call, each with its own result
+    noisy = [
+        viscosities("cross", CROSS) * np.exp(0.03 * np.random.default_rng(s).standard_normal(13))
+        for s in (5, 6)
+    ]
+    batch = {"shear_rate": jnp.tile(SHEAR_RATES, (2, 1)), "viscosity": jnp.asarray(noisy)}
+    parameters = capillary.MODELS["cross"]
+    start = rotational.initial_guess("cross", SHEAR_RATES, noisy[0])
+    z0 = jnp.asarray([p.to_unconstrained(start[p.name]) for p in parameters])
+    solved = jax.jit(jax.vmap(lambda d: _least_squares.least_squares_core(residual, parameters, z0, d)))(
+        batch
+    )
+    assert bool(jnp.all(solved.result == RESULTS.successful))
+    for i in range(2):
+        one = rotational.fit(SHEAR_RATES, noisy[i], initial=start, profile=False)
+        fitted = {p.name: p.value(solved.z[i, j]) for j, p in enumerate(parameters)}
+        # the same fit (the Python path runs the same core): 1e-10 relative
+        assert max(relative_errors(fitted, one.params).values()) <= 1e-10

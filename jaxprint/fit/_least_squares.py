@@ -7,8 +7,11 @@ Shared by every experiment-specific fit in :mod:`jaxprint.fit`. A fit is describ
   ``"identity"``),
 * a residual function r(θ, data) (already divided by the measurement uncertainties when they are known).
 
-The minimisation of ½‖r‖² in z is Levenberg–Marquardt from optimistix (Jacobians by forward-mode autodiff
-through the model). Uncertainties come from the Gauss–Newton covariance at the optimum,
+The minimisation of ½‖r‖² in z is Levenberg–Marquardt as in MINPACK (:class:`ScaledLevenbergMarquardt`:
+scaled trust region, Moré's update, MINPACK's stopping tests), run as an optimistix solver in one compiled
+program (Jacobians by forward-mode autodiff through the model; :func:`least_squares_core` is the traceable
+part, for ``jit``/``vmap``). Every fit carries a ``result`` from :class:`jaxprint.results.RESULTS`.
+Uncertainties come from the Gauss–Newton covariance at the optimum,
 
     cov_z = s² (JᵀJ)⁻¹,   s² = RSS/(N − p)  (unknown error scale)   or  s² = 1 (``absolute_sigma``),
 
@@ -27,13 +30,24 @@ import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 import scipy.stats
 
-__all__ = ["Parameter", "FitResult", "least_squares", "information_criteria"]
+from ..results import RESULTS, fail_if, raise_if_failed
+
+__all__ = [
+    "Parameter",
+    "FitResult",
+    "CoreSolution",
+    "ScaledLevenbergMarquardt",
+    "least_squares",
+    "least_squares_core",
+    "information_criteria",
+]
 
 #: correlation above which two parameters are reported as not separately identifiable
 CORRELATION_LIMIT = 0.995
@@ -42,8 +56,8 @@ RELATIVE_ERROR_LIMIT = 0.5
 #: a fit that ran out of steps still counts as converged when the remaining Gauss–Newton step is below this
 #: (relative to 1 + |z|): far below any parameter's uncertainty, at the level where rounding of the loss stalls LM
 STALLED_STEP_LIMIT = 1e-8
-#: default Levenberg–Marquardt tolerances and step budget (see ``least_squares``)
-DEFAULT_RTOL, DEFAULT_ATOL, DEFAULT_MAX_STEPS = 1e-8, 1e-10, 200
+#: default Levenberg–Marquardt tolerances and step budget (see ``least_squares``; MINPACK's ftol/xtol/gtol)
+DEFAULT_FTOL, DEFAULT_XTOL, DEFAULT_GTOL, DEFAULT_MAX_STEPS = 1e-10, 1e-10, 1e-10, 200
 #: relative eigenvalue cut-off of the pseudo-inverse of JᵀJ, and the eigenvector component above which a
 #: parameter takes part in a discarded (unidentifiable) direction and gets an infinite standard error
 PINV_RCOND = 1e-13
@@ -137,8 +151,11 @@ class FitResult:
         rss: residual sum of squares; n_points, dof: N and N − p.
         error_scale: estimated (or, with absolute_sigma, assumed = 1) standard deviation of a residual.
         aic, aicc, bic: information criteria.
-        converged: the optimiser met its tolerance; iterations: optimiser steps; evaluations: model
-            evaluations (residual + Jacobian-vector products counted as one each per step, see docs).
+        result: an item of :class:`jaxprint.results.RESULTS`: ``successful``, ``max_steps_reached``,
+            ``nonfinite`` or ``not_identifiable`` (JᵀJ numerically singular at the optimum; the parameters in the
+            undetermined direction have infinite standard errors).
+        converged: ``result == RESULTS.successful`` (a property); iterations: optimiser steps; evaluations:
+            evaluations of the residual and its Jacobian (one forward-mode pass each: the start and every step).
         warnings: plain-language statements about identifiability and data quality.
     """
 
@@ -158,10 +175,14 @@ class FitResult:
     aic: float
     aicc: float
     bic: float
-    converged: bool
+    result: RESULTS
     iterations: int
     evaluations: int
     warnings: tuple
+
+    @property
+    def converged(self) -> bool:
+        return bool(self.result == RESULTS.successful)
 
     def summary(self) -> str:
         """A readable table: parameter, value ± standard error, confidence interval."""
@@ -215,10 +236,255 @@ def _physical(parameters: Sequence[Parameter], z):
     return {p.name: p.to_physical(z[i]) for i, p in enumerate(parameters)}
 
 
-def _solve(residual, z0, args, rtol, atol, max_steps):
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+class _ScaledLMState(eqx.Module):
+    residual: jax.Array  # at the accepted point
+    jacobian: jax.Array  # (N, p), at the accepted point
+    diag: jax.Array  # MINPACK's scaling D: running maximum of the Jacobian's column norms
+    radius: jax.Array  # trust-region radius Δ on the scaled step ‖D p‖
+    first: jax.Array  # no step taken yet (the radius is then capped at the first step's length)
+    terminate: jax.Array
+
+
+def _value_and_jacobian(fn, y, args):
+    """(r(y), ∂r/∂y) in one forward-mode pass (the primal is computed once, the p tangents batched)."""
+
+    def both(x):
+        r = fn(x, args)[0]
+        return r, r
+
+    jac, value = jax.jacfwd(both, has_aux=True)(y)
+    return value, jac
+
+
+def _column_norms(jac):
+    norms = jnp.sqrt(jnp.sum(jac**2, axis=0))
+    return jnp.where(norms > 0, norms, 1.0)
+
+
+def _gradient_cosine(residual, jac):
+    """max_j |J_jᵀ r| / (‖J_j‖ ‖r‖): MINPACK's gtol measure (0 at a stationary point, scale free)."""
+    rnorm = jnp.sqrt(jnp.sum(residual**2))
+    cosine = jnp.abs(jac.T @ residual) / (_column_norms(jac) * jnp.where(rnorm > 0, rnorm, 1.0))
+    return jnp.where(rnorm > 0, jnp.max(cosine), 0.0)
+
+
+def _trust_region_step(scaled_jac, residual, radius, newton_iterations: int = 12):
+    """Moré's Levenberg–Marquardt step: q = −(JsᵀJs + μI)⁻¹ Jsᵀ r with μ = 0 if the Gauss–Newton step fits
+    in 1.1·Δ, else the μ > 0 with ‖q(μ)‖ = Δ (Hebden–Moré Newton iteration on 1/Δ − 1/‖q(μ)‖, which is convex
+    and decreasing, so it converges monotonically from μ = 0). Through the SVD Js = U S Vᵀ:
+    q(μ) = V c/(S² + μ) with c = S Uᵀ(−r) — no normal equations are formed. Returns (q, μ)."""
+    u, s, vt = jnp.linalg.svd(scaled_jac, full_matrices=False)
+    c = s * (u.T @ -residual)
+    lam = s**2
+
+    def coefficients(mu):
+        denominator = lam + mu
+        return jnp.where(denominator > 0, c / jnp.where(denominator > 0, denominator, 1.0), 0.0)
+
+    gauss_newton = jnp.sqrt(jnp.sum(coefficients(0.0) ** 2))
+
+    def newton(_, mu):
+        a = coefficients(mu)
+        norm = jnp.sqrt(jnp.sum(a**2))
+        denominator = lam + mu
+        # d‖q‖/dμ = −Σ c²/(λ+μ)³ / ‖q‖
+        slope = -jnp.sum(jnp.where(denominator > 0, a**2 / jnp.where(denominator > 0, denominator, 1.0), 0.0))
+        slope = slope / jnp.where(norm > 0, norm, 1.0)
+        psi = 1.0 / radius - 1.0 / jnp.where(norm > 0, norm, jnp.inf)
+        dpsi = slope / jnp.where(norm > 0, norm**2, 1.0)
+        return jnp.maximum(mu - psi / jnp.where(dpsi < 0, dpsi, -jnp.inf), 0.0)
+
+    constrained = gauss_newton > 1.1 * radius
+    mu = jnp.where(constrained, jax.lax.fori_loop(0, newton_iterations, newton, jnp.zeros_like(radius)), 0.0)
+    return vt.T @ coefficients(mu), mu
+
+
+class ScaledLevenbergMarquardt(optx.AbstractLeastSquaresSolver):
+    """Levenberg–Marquardt as MINPACK's ``lmder`` does it (Moré 1978), for a 1-D array of unknowns.
+
+    optimistix's ``LevenbergMarquardt`` damps with λ·I from λ = 1 in the raw parameters, grows its step only
+    after a step whose actual reduction is ≥ 99 % of the predicted one, and stops only after an accepted step
+    that changes *every* residual component by less than rtol — on the capillary benchmark 17 steps where
+    MINPACK needs 5. This solver follows MINPACK instead:
+
+    * **scaling**: the columns of J are scaled by D = the running maximum of their norms (``lmder`` mode 1),
+      so the trust region bounds the scaled step ‖D p‖ and nothing depends on the parameters' units;
+    * **trust region** (Moré's update): Δ₀ = 100‖D y₀‖ (capped at the first step's length), each step the
+      Gauss–Newton step if it fits in Δ, else the LM step of length Δ (:func:`_trust_region_step`); with ρ
+      the ratio of actual to predicted reduction of ‖r‖², Δ ← 2‖D p‖ when ρ ≥ 0.75 (or μ = 0),
+      Δ ← t·min(Δ, 10‖D p‖) with t ∈ [0.1, 0.5] (MINPACK's quadratic interpolation) when ρ ≤ 0.25; the
+      step is accepted when ρ ≥ 1e-4;
+    * **stopping** (MINPACK's tests): ``ftol`` — the relative actual and predicted reductions of ‖r‖² of a
+      step are both ≤ ftol (the loss is flat to ftol: a further step would move the parameters by ≲ √ftol
+      standard errors); ``xtol`` — Δ ≤ xtol·‖D y‖; ``gtol`` — the cosine between r and every column of J is
+      ≤ gtol; or r = 0.
+
+    Every step evaluates r and J at its trial point in one forward-mode pass (a rejected step wastes the
+    Jacobian, which is rare); the final state holds r and J at the solution. Wrapped by
+    ``optx.least_squares``, so the solution is differentiable by the implicit function theorem.
+    """
+
+    ftol: float
+    xtol: float
+    gtol: float
+    factor: float = 100.0
+    # optimistix's solver interface asks for these; the stopping rule above does not use them
+    rtol: float = 0.0
+    atol: float = 0.0
+    norm: Callable = optx.max_norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        residual, jac = _value_and_jacobian(fn, y, args)
+        diag = _column_norms(jac)
+        xnorm = jnp.sqrt(jnp.sum((diag * y) ** 2))
+        return _ScaledLMState(
+            residual=residual,
+            jacobian=jac,
+            diag=diag,
+            radius=self.factor * jnp.where(xnorm > 0, xnorm, 1.0),
+            first=jnp.array(True),
+            # nothing to do at a zero residual; nothing to be done from a non-finite start (result: nonfinite)
+            terminate=(jnp.sum(residual**2) == 0) | ~jnp.isfinite(jnp.sum(residual**2)),
+        )
+
+    def step(self, fn, y, args, options, state, tags):
+        r, jac, diag = state.residual, state.jacobian, state.diag
+        scaled = jac / diag
+        q, mu = _trust_region_step(scaled, r, state.radius)
+        qnorm = jnp.sqrt(jnp.sum(q**2))
+        radius = jnp.where(state.first, jnp.minimum(state.radius, qnorm), state.radius)
+        trial = y + q / diag
+        r_trial, jac_trial = _value_and_jacobian(fn, trial, args)
+        fnorm = jnp.sqrt(jnp.sum(r**2))
+        fnorm_trial = jnp.sqrt(jnp.sum(r_trial**2))
+        finite = jnp.isfinite(fnorm_trial) & jnp.all(jnp.isfinite(jac_trial))
+        safe_fnorm = jnp.where(fnorm > 0, fnorm, 1.0)
+        # MINPACK's relative reductions of ‖r‖²: actual, predicted (‖Js q‖² + 2μ‖q‖², > 0) and the directional
+        # derivative used by the interpolation of the radius
+        actual = jnp.where(finite & (0.1 * fnorm_trial < fnorm), 1.0 - (fnorm_trial / safe_fnorm) ** 2, -1.0)
+        model = jnp.sum((scaled @ q) ** 2) / safe_fnorm**2
+        damping_term = mu * qnorm**2 / safe_fnorm**2
+        predicted = model + 2.0 * damping_term
+        directional = -(model + damping_term)
+        ratio = jnp.where(predicted > 0, actual / jnp.where(predicted > 0, predicted, 1.0), 0.0)
+        interpolated = jnp.where(
+            actual >= 0, 0.5, 0.5 * directional / jnp.where(actual < 0, directional + 0.5 * actual, 1.0)
+        )
+        temp = jnp.where(
+            (0.1 * fnorm_trial >= fnorm) | ~finite | (interpolated < 0.1), 0.1, jnp.minimum(interpolated, 0.5)
+        )
+        radius = jnp.where(
+            ratio <= 0.25,
+            temp * jnp.minimum(radius, qnorm / 0.1),
+            jnp.where((mu == 0) | (ratio >= 0.75), qnorm / 0.5, radius),
+        )
+        accept = finite & (ratio >= 1e-4)
+        new_y = jnp.where(accept, trial, y)
+        new_r = jnp.where(accept, r_trial, r)
+        new_jac = jnp.where(accept, jac_trial, jac)
+        new_diag = jnp.where(accept, jnp.maximum(diag, _column_norms(jac_trial)), diag)
+        flat = (jnp.abs(actual) <= self.ftol) & (predicted <= self.ftol) & (0.5 * ratio <= 1.0)
+        small_radius = radius <= self.xtol * jnp.sqrt(jnp.sum((new_diag * new_y) ** 2))
+        stationary = _gradient_cosine(new_r, new_jac) <= self.gtol
+        terminate = flat | small_radius | stationary | (jnp.sum(new_r**2) == 0)
+        new_state = _ScaledLMState(
+            residual=new_r,
+            jacobian=new_jac,
+            diag=new_diag,
+            radius=radius,
+            first=jnp.array(False),
+            terminate=terminate,
+        )
+        return new_y, new_state, None
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return state.terminate, optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
+
+
+class CoreSolution(eqx.Module):
+    """What the traceable core of a fit returns (all arrays: works under ``jit`` and ``vmap``).
+
+    Attributes:
+        z: the optimum in the unconstrained variables (differentiable with respect to the data by the
+            implicit function theorem, through ``optx.least_squares``).
+        result: an item of :class:`jaxprint.results.RESULTS`: ``successful``, ``max_steps_reached`` (the step
+            budget ran out and the remaining Gauss–Newton step is not negligible), ``nonfinite`` or
+            ``not_identifiable`` (JᵀJ at the optimum is numerically singular: some parameter combination does
+            not change the residuals at all).
+        steps: optimiser steps; residual, jacobian: r and ∂r/∂z at ``z`` (from the solver's state: values,
+            not differentiable).
+    """
+
+    z: jax.Array
+    result: RESULTS
+    steps: jax.Array
+    residual: jax.Array
+    jacobian: jax.Array
+
+    @property
+    def converged(self):
+        return self.result == RESULTS.successful
+
+
+def _singular(jac):
+    """JᵀJ has an eigenvalue ≤ PINV_RCOND × its largest (the rule by which the covariance discards a
+    direction)."""
+    eigenvalues = jnp.linalg.eigvalsh(jac.T @ jac)
+    return jnp.min(eigenvalues) <= PINV_RCOND * jnp.maximum(jnp.max(eigenvalues), 0.0)
+
+
+def _run(residual, z0, args, ftol, xtol, gtol, max_steps):
+    """optx.least_squares with the scaled LM, its outcome mapped to RESULTS (not-identifiable included)."""
+    solver = ScaledLevenbergMarquardt(ftol=ftol, xtol=xtol, gtol=gtol)
     sol = optx.least_squares(residual, solver, z0, args=args, max_steps=max_steps, throw=False)
-    return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
+    z, r, jac = sol.value, sol.state.residual, sol.state.jacobian
+    # a step budget that ran out at the optimum (the remaining Gauss–Newton step far below any uncertainty)
+    # is a converged fit
+    remaining = jnp.linalg.lstsq(jac, -r)[0]
+    stalled = jnp.all(jnp.abs(remaining) <= STALLED_STEP_LIMIT * (1.0 + jnp.abs(z)))
+    finite = jnp.all(jnp.isfinite(z)) & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(jac))
+    result = RESULTS.where(
+        sol.result == optx.RESULTS.successful,
+        RESULTS.successful,
+        RESULTS.where(
+            sol.result == optx.RESULTS.nonlinear_max_steps_reached,
+            RESULTS.where(stalled, RESULTS.successful, RESULTS.max_steps_reached),
+            RESULTS.nonfinite,
+        ),
+    )
+    result = fail_if(result, ~finite, RESULTS.nonfinite)
+    result = fail_if(result, _singular(jac), RESULTS.not_identifiable)
+    return CoreSolution(z=z, result=result, steps=sol.stats["num_steps"], residual=r, jacobian=jac)
+
+
+def least_squares_core(
+    residual_fn: Callable[[Mapping[str, jax.Array], object], jax.Array],
+    parameters: Sequence[Parameter],
+    z0,
+    data,
+    *,
+    ftol: float = DEFAULT_FTOL,
+    xtol: float = DEFAULT_XTOL,
+    gtol: float = DEFAULT_GTOL,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    throw: bool = False,
+) -> CoreSolution:
+    """The traceable core of :func:`least_squares`: minimise ½‖r(θ(z), data)‖² from the unconstrained start
+    ``z0`` and return a :class:`CoreSolution` (optimum, ``result``, steps, r and J there). Pure JAX: use it
+    under ``jit`` and ``vmap`` (e.g. many data sets at once; each fit gets its own ``result``); the
+    statistics of :func:`least_squares` are computed from it in NumPy. ``throw=True`` raises at run time (also
+    under ``jit``) when the result is not successful."""
+    parameters = tuple(parameters)
+
+    def residual(z, args):
+        return residual_fn(_physical(parameters, z), args)
+
+    solution = _run(residual, jnp.asarray(z0), data, ftol, xtol, gtol, max_steps)
+    z = raise_if_failed(solution.z, solution.result, throw)
+    return dataclasses.replace(solution, z=z) if throw else solution
 
 
 @jax.jit
@@ -227,27 +493,28 @@ def _rss(r):
 
 
 @functools.lru_cache(maxsize=128)
-def _compiled(residual_fn, parameters: tuple, rtol: float, atol: float, max_steps: int):
-    """Jitted (fit, residual, Jacobian) of one residual function and parameter set, built once and reused so
-    that repeated fits of the same kind of data do not recompile (``residual_fn`` must be a stable, hashable
-    function, e.g. defined at module level or returned by a cached factory)."""
+def _compiled(residual_fn, parameters: tuple, ftol: float, xtol: float, gtol: float, max_steps: int):
+    """Jitted (fit, residual) of one residual function and parameter set, built once and reused so that
+    repeated fits of the same kind of data do not recompile (``residual_fn`` must be a stable, hashable
+    function, e.g. defined at module level or returned by a cached factory). The fit is one compiled program
+    returning a :class:`CoreSolution` (r and J at the optimum come from the solver's state, so the forward
+    model is traced once and not re-evaluated)."""
 
     def residual(z, args):
         return residual_fn(_physical(parameters, z), args)
 
     def fit(z0, args):
-        # one compiled program: the solve, and the residual and Jacobian at its optimum (compiling them as
-        # separate executables would trace the forward model three times)
-        z, converged, steps = _solve(residual, z0, args, rtol, atol, max_steps)
-        return z, converged, steps, residual(z, args), jax.jacfwd(residual)(z, args)
+        return least_squares_core(
+            residual_fn, parameters, z0, args, ftol=ftol, xtol=xtol, gtol=gtol, max_steps=max_steps
+        )
 
     return residual, jax.jit(fit), jax.jit(residual)
 
 
 @functools.lru_cache(maxsize=128)
-def _compiled_profile(residual_fn, parameters: tuple, i: int, rtol: float, atol: float, max_steps: int):
+def _compiled_profile(residual_fn, parameters: tuple, i: int, ftol, xtol, gtol, max_steps: int):
     """Jitted refit of all parameters but i (fixed at z_i) for the profile likelihood."""
-    residual = _compiled(residual_fn, parameters, rtol, atol, max_steps)[0]
+    residual = _compiled(residual_fn, parameters, ftol, xtol, gtol, max_steps)[0]
     others = tuple(k for k in range(len(parameters)) if k != i)
 
     def reduced(y, args):
@@ -255,7 +522,7 @@ def _compiled_profile(residual_fn, parameters: tuple, i: int, rtol: float, atol:
         full = jnp.zeros(len(parameters), dtype=y.dtype).at[jnp.asarray(others)].set(y).at[i].set(zi)
         return residual(full, data)
 
-    solve = jax.jit(lambda y0, zi, data: _solve(reduced, y0, (zi, data), rtol, atol, max_steps)[0])
+    solve = jax.jit(lambda y0, zi, data: _run(reduced, y0, (zi, data), ftol, xtol, gtol, max_steps).z)
     rss = jax.jit(lambda y, zi, data: jnp.sum(reduced(y, (zi, data)) ** 2))
     return others, solve, rss
 
@@ -269,10 +536,12 @@ def least_squares(
     absolute_sigma: bool = False,
     confidence_level: float = 0.95,
     profile: bool | Sequence[str] = "auto",
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
+    ftol: float = DEFAULT_FTOL,
+    xtol: float = DEFAULT_XTOL,
+    gtol: float = DEFAULT_GTOL,
     max_steps: int = DEFAULT_MAX_STEPS,
     extra_warnings: Callable[[dict], list[str]] | None = None,
+    throw: bool = False,
 ) -> FitResult:
     """Fit ``parameters`` so that ``residual_fn(params, data)`` is small in the least-squares sense.
 
@@ -286,17 +555,25 @@ def least_squares(
         profile: ``"auto"`` computes profile-likelihood intervals for parameters flagged as poorly
             identified; ``True`` for all; ``False`` for none; or a list of names.
         extra_warnings: called with the best-fit params to add experiment-specific warnings.
-        rtol, atol, max_steps: Levenberg–Marquardt tolerances (on the parameter and loss changes) and step
-            budget. These small problems converge in 5–25 steps; LM can also sit at the optimum rejecting steps
-            (the loss no longer changes above rounding), so a fit that used its budget is judged converged when
-            the remaining Gauss–Newton step is below ``STALLED_STEP_LIMIT``.
+        ftol, xtol, gtol, max_steps: the stopping rule of :class:`ScaledLevenbergMarquardt` (MINPACK's: relative
+            reduction of ‖r‖², scaled step, gradient cosine) and the step budget. These small problems converge
+            in 3–10 steps; a fit that used its budget is judged converged when the remaining Gauss–Newton step is
+            below ``STALLED_STEP_LIMIT`` (LM can sit at the optimum rejecting steps once the loss no longer
+            changes above rounding).
+        throw: raise (``equinox.error_if``) instead of returning a result that is not ``RESULTS.successful``.
+
+    Returns:
+        :class:`FitResult`; its ``result`` is ``RESULTS.successful``, ``max_steps_reached``, ``nonfinite`` or
+        ``not_identifiable`` (JᵀJ numerically singular at the optimum: the parameters with a share in the
+        undetermined direction get infinite standard errors), and ``converged`` is ``result == successful``.
     """
     parameters = tuple(parameters)
     names = tuple(p.name for p in parameters)
     n_par = len(parameters)
-    z0 = jnp.asarray([p.to_unconstrained(float(initial[p.name])) for p in parameters])
-    _, fit_z, _ = _compiled(residual_fn, parameters, rtol, atol, max_steps)
-    z, converged, steps, r, jac_z = fit_z(z0, data)
+    z0 = np.asarray([p.to_unconstrained(float(initial[p.name])) for p in parameters], dtype=float)
+    _, fit_z, _ = _compiled(residual_fn, parameters, ftol, xtol, gtol, max_steps)
+    core = jax.device_get(fit_z(z0, data))  # one transfer of all the (small) outputs
+    z, steps, r, jac_z = core.z, core.steps, core.residual, core.jacobian
     n = int(r.shape[0])
     dof = n - n_par
     if dof < 0:
@@ -305,12 +582,6 @@ def least_squares(
     r = np.asarray(r)
     rss = float(np.sum(r**2))
     scale2 = 1.0 if absolute_sigma else (rss / dof if dof > 0 else math.nan)
-    if not bool(converged):
-        # optimistix stops only after an *accepted* step below rtol/atol (component-wise in the residuals too);
-        # with a non-zero residual, steps that small change the loss by less than its rounding (~eps·RSS), so LM
-        # can sit at the optimum rejecting steps until max_steps. Judge such a stall by the remaining GN step.
-        remaining = np.linalg.lstsq(jac_z, -np.asarray(r), rcond=None)[0]
-        converged = bool(np.all(np.abs(remaining) <= STALLED_STEP_LIMIT * (1.0 + np.abs(np.asarray(z)))))
     jtj = jac_z.T @ jac_z
     cov_z = scale2 * np.linalg.pinv(jtj, rcond=PINV_RCOND, hermitian=True)
     se_z = np.sqrt(np.clip(np.diag(cov_z), 0.0, None))
@@ -323,6 +594,14 @@ def least_squares(
     discarded = eigenvalues <= PINV_RCOND * max(float(np.max(eigenvalues)), 0.0)
     undetermined = np.any(np.abs(vectors[:, discarded]) > UNDETERMINED_SHARE, axis=1)
     se_z = np.where(undetermined, np.inf, se_z)
+    # the optimiser's outcome decides first; then the same eigenvalue rule as the covariance's (NumPy's eigh,
+    # so that an infinite standard error and not_identifiable always go together)
+    optimiser_ok = bool(core.result == RESULTS.successful) or bool(core.result == RESULTS.not_identifiable)
+    if optimiser_ok:
+        result = RESULTS.not_identifiable if bool(np.any(discarded)) else RESULTS.successful
+    else:
+        result = core.result
+    raise_if_failed(jnp.asarray(rss), result, throw)
     z_np = np.asarray(z)
     theta = np.array([p.value(z_np[i]) for i, p in enumerate(parameters)])
     dtheta = np.array([p.derivative(z_np[i]) for i, p in enumerate(parameters)])
@@ -340,8 +619,11 @@ def least_squares(
         intervals[p.name] = (lo, hi)
 
     warnings: list[str] = []
-    if not bool(converged):
-        warnings.append(f"the optimiser stopped without meeting its tolerance after {int(steps)} steps")
+    if not optimiser_ok:
+        why = "ran out of steps" if bool(result == RESULTS.max_steps_reached) else "met non-finite values"
+        warnings.append(
+            f"the optimiser stopped without meeting its tolerance after {int(steps)} steps ({why})"
+        )
     flagged: set[str] = set()
     for i in range(n_par):
         for j in range(i + 1, n_par):
@@ -386,9 +668,7 @@ def least_squares(
                 n,
                 threshold,
                 absolute_sigma,
-                rtol,
-                atol,
-                max_steps,
+                (ftol, xtol, gtol, max_steps),
             )
             intervals[name] = profiles[name]
     aic, aicc, bic = information_criteria(rss, n, n_par, absolute_sigma)
@@ -409,7 +689,7 @@ def least_squares(
         aic=aic,
         aicc=aicc,
         bic=bic,
-        converged=bool(converged),
+        result=result,
         iterations=int(steps),
         evaluations=int(steps) + 1,
         warnings=tuple(warnings),
@@ -427,9 +707,7 @@ def _profile_interval(
     n,
     threshold,
     absolute_sigma,
-    rtol,
-    atol,
-    max_steps,
+    settings,
 ):
     """Profile-likelihood interval of parameter i: walk outwards in z_i, refitting the others, until the
     likelihood-ratio statistic exceeds ``threshold``; the end of the parameter's range where it never does
@@ -439,14 +717,14 @@ def _profile_interval(
         return (rss - rss_min) if absolute_sigma else n * math.log(max(rss, 1e-300) / max(rss_min, 1e-300))
 
     if len(parameters) == 1:
-        residual_z = _compiled(residual_fn, parameters, rtol, atol, max_steps)[2]
+        residual_z = _compiled(residual_fn, parameters, *settings)[2]
 
         def profile_rss(zi, warm):
             return float(_rss(residual_z(jnp.asarray([zi]), data))), warm
 
         others = []
     else:
-        others, solve, rss_fn = _compiled_profile(residual_fn, parameters, i, rtol, atol, max_steps)
+        others, solve, rss_fn = _compiled_profile(residual_fn, parameters, i, *settings)
         others = list(others)
 
         def profile_rss(zi, warm):

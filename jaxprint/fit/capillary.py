@@ -31,7 +31,16 @@ from .. import pipe, rheology
 from .._numerics import check_value
 from ._least_squares import FitResult, FitResultView, Parameter, least_squares
 
-__all__ = ["CapillaryData", "CapillaryFit", "MODELS", "fit", "compare", "rabinowitsch", "initial_guess"]
+__all__ = [
+    "CapillaryData",
+    "CapillaryFit",
+    "MODELS",
+    "fit",
+    "compare",
+    "rabinowitsch",
+    "initial_guess",
+    "check_fluid_data",
+]
 
 #: fitted parameters per model name (η∞ = 0 for Cross and Carreau–Yasuda, as in pub1's 3-parameter forms)
 MODELS: dict[str, tuple[Parameter, ...]] = {
@@ -125,6 +134,87 @@ def _prepare(pressure_drop, flow_rate, mass_flow_rate, density, radius, length, 
         check_value(owner, "sigma", sigma, low=0.0, low_open=True, unit="m^3/s")
         data["sigma"] = sigma
     return data
+
+
+#: a fall of ln Q between two rising pressures on one needle larger than this (a factor 2) is not noise: with
+#: 30 % scatter 0.5 % of the data sets of the bundled design show one, with 10 % none (without ``sigma``; with
+#: it, 3 combined standard deviations of ln Q)
+FALL_TOLERANCE = math.log(2.0)
+
+
+def check_fluid_data(data: CapillaryData, n_parameters: int = 0, flow_column: str = "flow_rate", owner=None):
+    """Refuse data that no fluid can produce, before any fitting (raises ``ValueError`` naming rows and columns).
+
+    * all rows identical (the same measurement repeated: a copy-paste or export error);
+    * on one needle, the flow rate falling as the pressure rises: between two consecutive distinct pressures by
+      more than a factor 2 (``FALL_TOLERANCE`` in ln Q; 3 combined standard deviations of ln Q with
+      ``sigma``), or from the lowest to the highest pressure at all — the flow rate of any fluid grows with the
+      pressure drop;
+    * fewer distinct (pressure, needle) conditions than the model has parameters (``n_parameters``): repeated
+      pressures add scatter, not information about the shape of the flow curve.
+
+    Rows are counted from 1 in the order given (the data rows of a CSV file). ``flow_column`` names the flow
+    column in the messages (``"mass_flow_rate"`` for data given as mass flow; then ``data["density"]`` holds
+    the density to report the values as given).
+    """
+    owner = owner or "fit.capillary"
+    dp, q, a, l = (
+        np.asarray(data[k], dtype=float) for k in ("pressure_drop", "flow_rate", "radius", "length")
+    )
+    n = dp.size
+    density = float(data.get("density", 1.0)) if flow_column == "mass_flow_rate" else 1.0
+    unit = "kg/s" if flow_column == "mass_flow_rate" else "m^3/s"
+
+    def shown(i):
+        return f"pressure_drop = {dp[i]:.6g} Pa, {flow_column} = {q[i] * density:.6g} {unit}"
+
+    if n >= 2 and all(np.all(x == x[0]) for x in (dp, q, a, l)):
+        raise ValueError(
+            f"{owner}: all {n} rows are identical ({shown(0)}): one measurement repeated cannot determine a flow "
+            "curve; give the flow rates measured at different pressures"
+        )
+    sigma = data.get("sigma")
+    relative = None if sigma is None else np.asarray(sigma, dtype=float) / q
+    needles = sorted({(float(ai), float(li)) for ai, li in zip(a, l, strict=True)})
+    for ai, li in needles:
+        rows = np.flatnonzero((a == ai) & (l == li))
+        where = "" if len(needles) == 1 else f" on the needle R = {ai:g} m, L = {li:g} m"
+        pressures = np.unique(dp[rows])
+        if pressures.size < 2:
+            continue
+        # per distinct pressure: the first row, the mean ln Q and the variance of that mean
+        first = [int(rows[np.flatnonzero(dp[rows] == p)[0]]) for p in pressures]
+        log_q = np.array([np.mean(np.log(q[rows[dp[rows] == p]])) for p in pressures])
+        variance = (
+            None
+            if relative is None
+            else np.array(
+                [np.mean(relative[rows[dp[rows] == p]] ** 2) / np.sum(dp[rows] == p) for p in pressures]
+            )
+        )
+        for k in range(pressures.size - 1):
+            allowed = FALL_TOLERANCE if variance is None else 3.0 * math.sqrt(variance[k] + variance[k + 1])
+            if log_q[k + 1] < log_q[k] - allowed:
+                i, j = first[k], first[k + 1]
+                raise ValueError(
+                    f"{owner}: the flow rate falls as the pressure rises{where}: row {i + 1} ({shown(i)}) and row "
+                    f"{j + 1} ({shown(j)}); the flow rate of a fluid grows with the pressure drop — check the "
+                    f"columns 'pressure_drop' and '{flow_column}' (swapped, or from different rows?)"
+                )
+        if log_q[-1] <= log_q[0]:
+            i, j = first[0], first[-1]
+            raise ValueError(
+                f"{owner}: the flow rate does not rise with the pressure{where}: row {i + 1} ({shown(i)}) has the "
+                f"lowest and row {j + 1} ({shown(j)}) the highest pressure; the flow rate of a fluid grows with "
+                f"the pressure drop — check the columns 'pressure_drop' and '{flow_column}'"
+            )
+    conditions = {(float(x), float(y), float(z)) for x, y, z in zip(dp, a, l, strict=True)}
+    if n_parameters and len(conditions) < n_parameters:
+        raise ValueError(
+            f"{owner}: the {n} rows hold only {len(conditions)} different pressure drop(s) (column "
+            f"'pressure_drop', needles included), fewer than the model's {n_parameters} parameters: repeated "
+            f"pressures cannot determine the shape of the flow curve; measure at {n_parameters} or more pressures"
+        )
 
 
 def initial_guess(model: str, data: CapillaryData) -> dict:
@@ -247,29 +337,26 @@ def _residual_function(key: str, kind: str, weighted: bool):
     return residual_fn
 
 
-def _identifiability_warnings(key, data, bagley):
-    def check(params: dict) -> list[str]:
-        if key not in ("cross", "carreau-yasuda"):
-            return []
-        ink = make_ink(key, params)
-        rate = _wall_rates(ink, data, params.get("bagley_e", 0.0) if bagley else 0.0)
-        corner = 1.0 / params["K"]
-        found = []
-        if np.min(rate) > 10 * corner:
-            found.append(
-                f"all wall shear rates ({np.min(rate):.3g}…{np.max(rate):.3g} 1/s) lie more than 10× above the "
-                f"corner shear rate 1/K = {corner:.3g} 1/s, in the power-law region: η0 and K trade off there "
-                "and only m = η0·K^(−exponent) and the exponent are determined; add low-pressure points or "
-                "rotational-rheometer data"
-            )
-        if np.max(rate) < 0.1 * corner:
-            found.append(
-                f"all wall shear rates lie below 0.1/K = {0.1 * corner:.3g} 1/s, on the zero-shear plateau: only η0 "
-                "is determined; add high-pressure points"
-            )
-        return found
-
-    return check
+def _identifiability_warnings(key, params: dict, rate) -> list[str]:
+    """The design-failure warnings of a Cross/Carreau–Yasuda fit from the wall shear rates ``rate`` of the data
+    under the fitted ink."""
+    if key not in ("cross", "carreau-yasuda"):
+        return []
+    corner = 1.0 / params["K"]
+    found = []
+    if np.min(rate) > 10 * corner:
+        found.append(
+            f"all wall shear rates ({np.min(rate):.3g}…{np.max(rate):.3g} 1/s) lie more than 10× above the "
+            f"corner shear rate 1/K = {corner:.3g} 1/s, in the power-law region: η0 and K trade off there "
+            "and only m = η0·K^(−exponent) and the exponent are determined; add low-pressure points or "
+            "rotational-rheometer data"
+        )
+    if np.max(rate) < 0.1 * corner:
+        found.append(
+            f"all wall shear rates lie below 0.1/K = {0.1 * corner:.3g} 1/s, on the zero-shear plateau: only η0 "
+            "is determined; add high-pressure points"
+        )
+    return found
 
 
 def _wall_rates(ink, data, bagley):
@@ -299,6 +386,7 @@ def fit(
     initial: dict | None = None,
     confidence_level: float = 0.95,
     profile: bool | Sequence[str] = "auto",
+    throw: bool = False,
 ) -> CapillaryFit:
     """Fit an ink model to capillary data measured on the printer.
 
@@ -316,6 +404,9 @@ def fit(
         initial: starting values (default: :func:`initial_guess`; a partial dict replaces only its entries).
         profile: profile-likelihood intervals: ``"auto"`` (for poorly identified parameters), True, False, or
             names.
+        throw: raise (``equinox.error_if``) when the fit's ``result.result`` is not ``RESULTS.successful``
+            (the optimiser ran out of steps or met non-finite values, or the data do not identify the
+            parameters); by default that is reported by ``result.result``/``converged`` and the warnings.
 
     Returns:
         :class:`CapillaryFit` with params, stderr, covariance, correlation, confidence intervals, residuals,
@@ -339,6 +430,8 @@ def fit(
             f"fit.capillary: model {key!r} has {n_par} parameters but only {n_points} data points were given; "
             f"need at least {n_par + 1} (more pressures)"
         )
+    checked = CapillaryData(data, density=density) if mass_flow_rate is not None else data
+    check_fluid_data(checked, n_par, "mass_flow_rate" if mass_flow_rate is not None else "flow_rate")
     start = initial_guess(key, data)  # a partial ``initial`` overrides only the values it gives
     start.update(initial or {})
     if entrance_correction:
@@ -347,9 +440,9 @@ def fit(
     if unknown:
         raise ValueError(f"fit.capillary: unknown initial parameter(s) {unknown} for model {key!r}")
     weighted = "sigma" in data
-    arrays = {k: jnp.asarray(v) for k, v in data.items()}
+    arrays = dict(data)  # NumPy arrays: the compiled fit takes them as they are
     # O(1) absolute residuals for the optimiser's tolerances (a constant factor does not change the fit)
-    arrays["scale"] = jnp.asarray(1.0 if weighted else float(np.exp(np.mean(np.log(data["flow_rate"])))))
+    arrays["scale"] = np.asarray(1.0 if weighted else float(np.exp(np.mean(np.log(data["flow_rate"])))))
     result = least_squares(
         _residual_function(key, residuals, weighted),
         parameters,
@@ -358,11 +451,15 @@ def fit(
         absolute_sigma=weighted,
         confidence_level=confidence_level,
         profile=profile,
-        extra_warnings=_identifiability_warnings(key, data, entrance_correction),
+        throw=throw,
     )
     ink_params = {k: v for k, v in result.params.items() if k != "bagley_e"}
     ink = make_ink(key, ink_params)
     rates = _wall_rates(ink, data, result.params.get("bagley_e", 0.0))
+    # the design warnings come last, after least_squares's own (they need the wall rates, computed once here)
+    found = _identifiability_warnings(key, result.params, rates)
+    if found:
+        result = dataclasses.replace(result, warnings=result.warnings + tuple(found))
     return CapillaryFit(key, ink, result, data, residuals, rates)
 
 
@@ -385,10 +482,17 @@ def compare(
             f"fit.capillary.compare: 'criterion' must be 'aicc', 'aic' or 'bic', got {criterion!r}"
         )
     fits, skipped = [], []
-    n_points = np.atleast_1d(pressure_drop).size
+    dp = np.atleast_1d(np.asarray(pressure_drop, dtype=float))
+    n_points = dp.size
+    # distinct (pressure, needle) conditions: a model with more parameters than these is skipped, not refused
+    needle = [
+        np.broadcast_to(np.asarray(options.get(k, 0.0), dtype=float), dp.shape) for k in ("radius", "length")
+    ]
+    n_conditions = len(set(zip(dp.tolist(), needle[0].tolist(), needle[1].tolist(), strict=True)))
     for model in models:
         key = _model_key(model)
-        if len(MODELS[key]) + (1 if options.get("entrance_correction") else 0) >= n_points:
+        n_par = len(MODELS[key]) + (1 if options.get("entrance_correction") else 0)
+        if n_par >= n_points or (n_par > n_conditions and n_conditions > 1):
             skipped.append(key)
             continue
         fits.append(fit(pressure_drop, flow_rate, model=key, **options))
@@ -429,6 +533,7 @@ def rabinowitsch(pressure_drop, flow_rate, *, radius, length) -> dict:
     points per needle; noisy data give a noisy slope (fit a model for a smooth curve).
     """
     data = _prepare(pressure_drop, flow_rate, None, None, radius, length, None)
+    check_fluid_data(data, owner="fit.capillary.rabinowitsch")
     out = {
         k: []
         for k in (

@@ -214,6 +214,7 @@ def fit(
     initial: dict | None = None,
     confidence_level: float = 0.95,
     profile: bool | Sequence[str] = "auto",
+    throw: bool = False,
 ) -> RotationalFit:
     """Fit an ink model to a measured viscosity curve.
 
@@ -229,6 +230,9 @@ def fit(
         confidence_level: of the reported intervals.
         profile: profile-likelihood intervals: ``"auto"`` (for poorly identified parameters), True, False, or
             names.
+        throw: raise (``equinox.error_if``) when the fit's ``result.result`` is not ``RESULTS.successful``
+            (the optimiser ran out of steps or met non-finite values, or the data do not identify the
+            parameters); by default that is reported by ``result.result``/``converged`` and the warnings.
 
     Returns:
         :class:`RotationalFit` with params, stderr, covariance, correlation, confidence intervals, residuals,
@@ -263,5 +267,6 @@ def fit(
         confidence_level=confidence_level,
         profile=profile,
         extra_warnings=_region_warnings(key, data["shear_rate"]),
+        throw=throw,
     )
     return RotationalFit(key, make_ink(key, result.params), result, data, residuals)

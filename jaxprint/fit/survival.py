@@ -192,6 +192,7 @@ def fit(
     initial: dict | None = None,
     confidence_level: float = 0.95,
     profile: bool | Sequence[str] = "auto",
+    throw: bool = False,
 ) -> SurvivalFit:
     """Fit the critical stress σ_crit and its spread ν to viability–stress data.
 
@@ -202,7 +203,7 @@ def fit(
         sigma: standard deviation of each viability [-]; then χ² statistics (absolute uncertainties).
         renormalize: renormalise the Gaussian to σ > 0 (default off, as the thesis).
         initial: starting values (default: :func:`initial_guess`; a partial dict replaces only its entries).
-        confidence_level, profile: as in :func:`jaxprint.fit.least_squares`.
+        confidence_level, profile, throw: as in :func:`jaxprint.fit.least_squares`.
 
     Returns:
         :class:`SurvivalFit` with params (``critical_stress``, ``spread`` [Pa]), stderr, covariance, intervals,
@@ -232,5 +233,6 @@ def fit(
         confidence_level=confidence_level,
         profile=profile,
         extra_warnings=_coverage_warnings(data["max_stress"]),
+        throw=throw,
     )
     return SurvivalFit(result, data, renormalize)
