@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 import re
 import textwrap
@@ -50,9 +51,7 @@ def split_header_cell(cell: str) -> tuple[str, str | None]:
     return _normalise(match.group("name")), (unit.strip() or None) if unit is not None else None
 
 
-def find_column(
-    names: list[str], accepted: tuple[str, ...], what: str, where: str, header: list[str]
-) -> int:
+def find_column(names: list[str], accepted: tuple[str, ...], what: str, where: str, header: list[str]) -> int:
     hits = [i for i, name in enumerate(names) if name in accepted]
     if not hits:
         raise ValueError(
@@ -152,11 +151,21 @@ def read_table_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]]]:
     reader (viscosity, capillary and AFM curves).
 
     Raises:
-        ValueError: if the file has no non-comment line.
+        ValueError: if the file has no non-comment line, or is not UTF-8 text (naming the line and column).
     """
     path = Path(path)
-    with path.open(newline="", encoding="utf-8-sig") as handle:
-        lines = [(number, text.rstrip("\r\n")) for number, text in enumerate(handle, start=1)]
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        column = error.start - data.rfind(b"\n", 0, error.start)
+        raise ValueError(
+            f"{path}: line {line}, column {column}: byte 0x{data[error.start]:02x} is not UTF-8 text; save the "
+            "file as UTF-8 (spreadsheets: 'CSV UTF-8'; a Latin-1 'µ' or '°' in a unit is a common cause)"
+        ) from None
+    with io.StringIO(text, newline="") as handle:  # lines end at \n, \r\n or \r, as when reading the file
+        lines = [(number, line.rstrip("\r\n")) for number, line in enumerate(handle, start=1)]
     lines = [(number, text) for number, text in lines if text.strip() and not text.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: no header row (the file is empty)")

@@ -14,10 +14,20 @@ import math
 import numbers
 import re
 from decimal import Decimal
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pint
+if TYPE_CHECKING:  # pint is imported by registry(), on first use
+    import pint
 
-__all__ = ["registry", "parse_quantity", "GAUGE_INNER_DIAMETER_UM", "gauge_inner_radius", "gauge_number"]
+__all__ = [
+    "registry",
+    "use_cache_folder",
+    "parse_quantity",
+    "GAUGE_INNER_DIAMETER_UM",
+    "gauge_inner_radius",
+    "gauge_number",
+]
 
 #: Typographic characters people paste from papers and data sheets, mapped to what pint parses.
 #: (pint itself reads µ/μ and superscript exponents such as "m³" and "s⁻¹".)
@@ -35,9 +45,29 @@ _EXAMPLES = {
 }
 
 
+_cache_folder: Path | None = None
+
+
+def use_cache_folder(folder) -> None:
+    """Let pint keep its parsed unit definitions in ``folder`` (``None``: parse them on every start).
+
+    The command line does this (its cache folder, ``jaxprint.cli.main.cache_dir``): reading pint's definition
+    files takes most of a second, its cached form a tenth. Only a registry not created yet is affected.
+    """
+    global _cache_folder
+    _cache_folder = None if folder is None else Path(folder)
+
+
 @functools.cache
 def registry() -> pint.UnitRegistry:
     """The module's unit registry (created on first use; decimal arithmetic for exact prefixes)."""
+    import pint
+
+    if _cache_folder is not None:
+        try:
+            return pint.UnitRegistry(non_int_type=Decimal, cache_folder=_cache_folder)
+        except OSError:  # an unwritable cache folder only costs time
+            pass
     return pint.UnitRegistry(non_int_type=Decimal)
 
 

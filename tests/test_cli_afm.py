@@ -14,6 +14,14 @@ from jaxprint.cli import main
 from jaxprint.fit import afm as fit_afm
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _no_user_cache():
+    """In-process runs leave the user's cache folder and the session's JAX configuration alone."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("JAXPRINT_CACHE_DIR", "off")
+        yield
+
+
 def _run(capsys, *argv):
     status = main(list(argv))
     out, err = capsys.readouterr()
@@ -122,3 +130,20 @@ def test_cli_user_errors(tmp_path, capsys):
         path.write_text("")
         status, _, err = _run(capsys, "fit", "afm", str(path), "--radius", "8um")
         assert status == 2 and "pip install afmformats" in err
+
+
+def test_messages_name_the_option_value_and_unit(tmp_path, capsys):
+    status, _, err = _run(
+        capsys, "afm", "simulate", "--radius", "40um", "--E", "580Pa", "--probe-radius", "26.5um",
+        "--max-indentation", "100um", "--json",
+    )  # fmt: skip
+    assert status == 2
+    assert "--max-indentation: '100um' = 100 um is outside the valid range (0, 76) um" in err
+    assert "np.float64" not in err
+    status, _, err = _run(capsys, "afm", "simulate", "--radius", "8um", "--E", "-5Pa")
+    assert status == 2 and "--E: '-5Pa' = -5 Pa is outside the valid range (0, inf) Pa" in err
+    same = tmp_path / "same.png"
+    status, _, err = _run(
+        capsys, "afm", "simulate", "--radius", "8um", "--E", "1Pa", "--csv", str(same), "--plot", str(same)
+    )
+    assert status == 2 and "--csv and --plot both name" in err and not same.exists()

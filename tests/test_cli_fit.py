@@ -16,6 +16,15 @@ from jaxprint import io
 from jaxprint.cli import main
 from jaxprint.fit import capillary
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_user_cache():
+    """In-process runs leave the user's cache folder and the session's JAX configuration alone."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("JAXPRINT_CACHE_DIR", "off")
+        yield
+
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 DATA = EXAMPLES / "alginate_capillary_synthetic.csv"
 NEEDLE = ["--radius", "275.5um", "--length", "28mm"]

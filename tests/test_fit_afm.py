@@ -10,8 +10,8 @@ import jax
 import numpy as np
 import pytest
 
-from jaxprint._afm import master as _afm_master
 from jaxprint import afm, mesh
+from jaxprint._afm import master as _afm_master
 from jaxprint.fit import afm as fit_afm
 
 NU = 0.48

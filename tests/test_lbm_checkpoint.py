@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprint._lbm import run as lr
 from jaxprint import lbm, runner
+from jaxprint._lbm import run as lr
 
 # One small float32 configuration for every test (each compiled block length is shared between the tests):
 # a D2Q9 plane channel, 12 fluid layers, periodic along x, driven by a body force.

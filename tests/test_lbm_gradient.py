@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprint._lbm import adjoint as adj
 from jaxprint import lbm
+from jaxprint._lbm import adjoint as adj
 from jaxprint.rheology import Cross
 
 # A body-force-driven plane channel (D2Q9: the checkpointing is lattice-agnostic and the 2-D step compiles

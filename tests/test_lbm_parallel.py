@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxprint._lbm import parallel as par
 from jaxprint import lbm
+from jaxprint._lbm import parallel as par
 
 # The nozzle exit (pub3): a velocity inlet, a no-slip nozzle, a free-slip strand (specular edge links) and a
 # pressure outlet, 8 x 8 x 8 nodes, with a strongly shear-thinning Cross ink (BGK, generalized Newtonian

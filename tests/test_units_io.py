@@ -235,3 +235,44 @@ def test_write_profiles_plot(tmp_path):
     assert io.write_profiles_plot(tmp_path / "p.svg", columns).read_text().lstrip().startswith("<?xml")
     with pytest.raises(ValueError, match=r"--plot: .*p\.xyz.*\.png"):
         io.check_plot_suffix(tmp_path / "p.xyz", "--plot")
+
+
+def test_csv_that_is_not_utf8_names_file_line_and_column(tmp_path):
+    path = tmp_path / "latin1.csv"
+    path.write_bytes(
+        "shear_rate [1/s], viscosity [Pa s]\n1, 2\n10, 1\n# measured at 25 °C\n".encode("latin-1")
+    )
+    with pytest.raises(ValueError, match=r"latin1\.csv: line 4, column 18: byte 0xb0 is not UTF-8 text"):
+        io.read_viscosity_csv(path)
+    with pytest.raises(ValueError, match=r"line 4, column 18: .*save the file as UTF-8"):
+        io.read_capillary_csv(path)
+
+
+def test_line_endings_and_bom_still_read(tmp_path):
+    path = tmp_path / "crlf.csv"
+    path.write_bytes(b"\xef\xbb\xbfshear_rate [1/s];viscosity [Pa s]\r\n1;2\r\n\r\n10;1\r")
+    rate, eta = io.read_viscosity_csv(path)
+    assert rate.tolist() == [1.0, 10.0] and eta.tolist() == [2.0, 1.0]
+
+
+def test_cached_unit_registry_converts_exactly(tmp_path):
+    """The command line lets pint cache its parsed definitions: a registry read from that cache converts
+    exactly as a fresh one (first process writes the cache, second reads it)."""
+    import subprocess
+    import sys
+
+    cases = [(text, unit) for text, unit, _ in EXACT if isinstance(text, str)]
+    code = (
+        "import sys\n"
+        "from jaxprint import units\n"
+        f"units.use_cache_folder({str(tmp_path / 'pint')!r})\n"
+        f"print([units.parse_quantity(t, u, 'x') for t, u in {cases!r}])\n"
+        "assert 'jax' not in sys.modules\n"
+    )
+    runs = [
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+        for _ in range(2)
+    ]
+    expected = [expected for text, _, expected in EXACT if isinstance(text, str)]
+    assert runs[0].stdout == runs[1].stdout == f"{expected}\n"
+    assert any((tmp_path / "pint").iterdir())

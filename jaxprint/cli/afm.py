@@ -22,19 +22,6 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from ..io import (
-    agg_figure,
-    find_column,
-    is_number,
-    split_header_cell,
-    check_can_write,
-    check_plot_suffix,
-    read_table_rows,
-)
-from ..units import parse_quantity
-
 __all__ = ["add_parser", "add_fit_afm_parser", "read_curve_csv", "read_instrument_file"]
 
 FORCE_NAMES = ("force", "f", "load")
@@ -49,6 +36,8 @@ INSTRUMENT_SUFFIXES = (".jpk-force", ".jpk-force-map", ".jpk-qi-data", ".ibw", "
 
 
 def _unit_factor(unit: str | None, si_unit: str, where: str, column: str) -> float:
+    from ..units import parse_quantity
+
     if unit is None or unit.strip() in ("", "-", "1"):
         return 1.0
     if unit.strip() == "%":
@@ -71,7 +60,10 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
     ``force [nN]`` (any force unit; a bare header is N) and an optional ``sigma``. Lines starting with ``#``
     and blank lines are skipped; delimiters: comma, semicolon or tab.
     """
+    import numpy as np
+
     from ..fit.afm import AFMData
+    from ..io import find_column, is_number, read_table_rows, split_header_cell
 
     path = Path(path)
     where, header, data_rows = read_table_rows(path)
@@ -151,6 +143,8 @@ def read_instrument_file(path, radius: float, probe_radius: float | None = None)
     baseline-corrected force is <= 0 before it rises for good); fit a contact offset (``--fit-offset``) to
     refine it. Raises ``ValueError`` with the install hint if afmformats is missing.
     """
+    import numpy as np
+
     try:
         import afmformats
     except ImportError:
@@ -188,12 +182,17 @@ def read_instrument_file(path, radius: float, probe_radius: float | None = None)
 
 
 def quantity(args, name: str, unit: str, *, positive: bool = True):
+    from ..units import parse_quantity
+
     value = getattr(args, name)
     if value is None:
         return None
-    parsed = parse_quantity(value, unit, "--" + name.replace("_", "-"))
+    option = "--" + name.replace("_", "-")
+    parsed = parse_quantity(value, unit, option)
     if positive and not parsed > 0:
-        raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {value!r}")
+        raise ValueError(
+            f"{option}: {value!r} = {parsed:g} {unit} is outside the valid range (0, inf) {unit}"
+        )
     return parsed
 
 
@@ -329,17 +328,31 @@ def _material(args):
 
 
 def _run_simulate(args) -> int:
+    import numpy as np
+
     from .. import afm, mesh
+    from ..io import agg_figure, check_plot_suffix
+    from .common import check_outputs
 
     radius = quantity(args, "radius", "m")
     material, E, nu, w = _material(args)
     if args.points < 1:
         raise ValueError(f"--points must be >= 1, got {args.points}")
-    for path in (args.csv, args.plot):
-        if path is not None:
-            check_can_write(path, args.force)
+    check_outputs(  # refuse before computing anything
+        {"--csv": args.csv, "--plot": args.plot},
+        args.force,
+        inputs={"--mesh": args.mesh},
+        folders={"--meshes": args.meshes},
+    )
     if args.plot is not None:
         check_plot_suffix(args.plot, "--plot")
+    indentation = quantity(args, "max_indentation", "m")
+    if indentation is not None and not indentation < 1.9 * radius:  # afm.indent's limit, named by the option
+        raise ValueError(
+            f"--max-indentation: {args.max_indentation!r} = {indentation * 1e6:g} um is outside the valid range "
+            f"(0, {1.9 * radius * 1e6:g}) um: the probe must stay above the plate, below 1.9 times the cell "
+            f"radius (--radius {radius * 1e6:g} um)"
+        )
     cell = mesh.read(args.mesh) if args.mesh else mesh.default_sphere(args.element_size)
     height = float(np.ptp(np.asarray(cell.points)[:, 2]))
     cell = cell.scaled(2.0 * radius / height)
@@ -353,7 +366,7 @@ def _run_simulate(args) -> int:
         x_name, x_unit = "deformation", "-"
         hertz = np.asarray(afm.hertz_two_plate(x, E, nu, radius))
     else:
-        top = quantity(args, "max_indentation", "m") or 0.3 * radius
+        top = indentation or 0.3 * radius
         x = np.linspace(0.0, top, args.points + 1)[1:]
         curve = afm.indent(cell, material, probe, x)
         x_name, x_unit = "indentation", "m"
@@ -430,7 +443,10 @@ def _run_simulate(args) -> int:
 
 
 def _run_master(args) -> int:
+    import numpy as np
+
     from .._afm import master as _afm_master
+    from ..io import check_can_write
 
     check_can_write(args.output, args.force)
     w = _floats(args.w, "--w") if args.w else _afm_master.DEFAULT_W
@@ -465,12 +481,18 @@ def _fit_dict(fit) -> dict:
 
 
 def _run_fit(args) -> int:
+    import numpy as np
+
     from ..fit import afm as fit_afm
+    from ..io import agg_figure, check_plot_suffix
+    from .common import check_outputs
 
     radius = quantity(args, "radius", "m")
     probe = quantity(args, "probe_radius", "m")
+    check_outputs(  # refuse before computing anything
+        {"--plot": args.plot}, args.force, inputs={"CURVE": args.data, "--master-curves": args.master_curves}
+    )
     if args.plot is not None:
-        check_can_write(args.plot, args.force)
         check_plot_suffix(args.plot, "--plot")
     path = Path(args.data)
     if path.suffix.lower() in INSTRUMENT_SUFFIXES:

@@ -149,7 +149,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--timeout", type=float, metavar="SECONDS", help="stop a script that runs longer (a failure)"
     )
     parser.add_argument("--verbose", action="store_true", help="show each script's output instead of a log")
-    parser.set_defaults(handler=run)
+    parser.set_defaults(handler=run, uses_jax=False)  # it runs the scripts; JAX is not needed here
     return parser
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import re
 import tomllib
 from collections.abc import Sequence
@@ -33,6 +34,7 @@ __all__ = [
     "positive",
     "resolve_ink",
     "resolve",
+    "check_outputs",
     "message",
 ]
 
@@ -359,8 +361,38 @@ def resolve(entries: dict[str, Entry]) -> PipeJob:
     return PipeJob(ink, radius, length, drive, value, method, intervals, inputs, description)
 
 
+def check_outputs(
+    outputs: dict, overwrite: bool, inputs: dict | None = None, folders: dict | None = None
+) -> None:
+    """Refuse, before anything is computed, output files that cannot be written
+    (:func:`jaxprint.io.check_can_write`: an existing file without ``--force``, a missing folder) and two
+    outputs on one path, or an output on an input's path. Keys are the option names (``"--csv"``), values the
+    paths (``None``: not given); ``folders`` are output folders (checked for clashes only)."""
+    from ..io import check_can_write
+
+    def key(path) -> str:
+        return os.path.normcase(str(Path(path).expanduser().resolve()))
+
+    given = {name: path for name, path in outputs.items() if path is not None}
+    for path in given.values():
+        check_can_write(path, overwrite)
+    seen: dict[str, str] = {}
+    for name, path in {**given, **{k: v for k, v in (folders or {}).items() if v is not None}}.items():
+        other = seen.setdefault(key(path), name)
+        if other != name:
+            raise ValueError(f"{other} and {name} both name {path}: give each output its own path")
+    for name, path in (inputs or {}).items():
+        if path is not None and key(path) in seen:
+            raise ValueError(
+                f"{seen[key(path)]} names the input {path} ({name}): refusing to overwrite an input file"
+            )
+
+
+_NUMPY_SCALAR = re.compile(r"\bnp\.(?:float|int|uint|bool_?)\d*\(([^()]*)\)")
+
+
 def message(error: Exception) -> str:
     # "[Errno 2] No such file or directory: 'x.csv'" -> "x.csv: No such file or directory"
     if isinstance(error, OSError) and error.strerror and error.filename and len(error.args) == 2:
         return f"{error.filename}: {error.strerror}"
-    return str(error)
+    return _NUMPY_SCALAR.sub(r"\1", str(error))  # "np.float64(8e-05)" (a repr in a message) -> "8e-05"

@@ -18,13 +18,12 @@ import sys
 import textwrap
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from ..fit import capillary
-from ..io import CapillaryTable, agg_figure, check_can_write, check_plot_suffix, read_capillary_csv
-from ..units import gauge_inner_radius, gauge_number
 from .common import PROG, Entry, positive
+
+if TYPE_CHECKING:  # numpy, JAX and pint are imported where they are used: `jaxprint --help` stays light
+    from ..io import CapillaryTable
 
 __all__ = [
     "add_fit_parser",
@@ -196,6 +195,11 @@ def load_capillary(
     density: Entry | None = None,
 ) -> CapillaryInput:
     """Read a capillary CSV file and combine it with the needle and density options (raises ValueError)."""
+    import numpy as np
+
+    from ..io import read_capillary_csv
+    from ..units import gauge_inner_radius, gauge_number
+
     table = read_capillary_csv(path)
     inputs: dict = {"data": str(table.path), "rows": table.size, "columns": dict(table.columns)}
     sizes = [entry for entry in (radius, diameter, gauge) if entry is not None]
@@ -259,6 +263,8 @@ def load_capillary(
 
 
 def _check_rows(data: CapillaryInput, model: str, entrance_correction: bool) -> None:
+    from ..fit import capillary
+
     n_par = len(capillary.MODELS[model]) + (1 if entrance_correction else 0)
     if data.points <= n_par:
         names = [p.name for p in capillary.MODELS[model]] + (["bagley_e"] if entrance_correction else [])
@@ -270,6 +276,8 @@ def _check_rows(data: CapillaryInput, model: str, entrance_correction: bool) -> 
 
 def run_fit(data: CapillaryInput, model: str = "cross", residuals: str = "log", entrance_correction=False):
     """:func:`jaxprint.fit.capillary.fit` on loaded data (checks the number of rows first)."""
+    from ..fit import capillary
+
     _check_rows(data, model, entrance_correction)
     return capillary.fit(
         **data.arguments, model=model, residuals=residuals, entrance_correction=entrance_correction
@@ -278,6 +286,8 @@ def run_fit(data: CapillaryInput, model: str = "cross", residuals: str = "log", 
 
 def run_compare(data: CapillaryInput, residuals: str = "log", entrance_correction=False):
     """:func:`jaxprint.fit.capillary.compare` of all models on loaded data: (fits best first, text)."""
+    from ..fit import capillary
+
     _check_rows(data, "newtonian", entrance_correction)
     return capillary.compare(
         **data.arguments,
@@ -315,6 +325,8 @@ def _corner_shear_rate(fit):
 
 def fit_dict(fit) -> dict:
     """The JSON object of one fit (SI units; ``null`` for infinite or undefined numbers)."""
+    import numpy as np
+
     result = fit.result
     names = list(result.names)
     return {
@@ -346,6 +358,8 @@ def fit_dict(fit) -> dict:
 
 
 def _json_ready(value):
+    import numpy as np
+
     if isinstance(value, dict):
         return {k: _json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -366,6 +380,8 @@ def _criterion(value) -> str:
 
 def fit_table(fit, description: str = "") -> str:
     """The parameter table of one fit, its goodness of fit and warnings, for people."""
+    import numpy as np
+
     result = fit.result
     pct = f"{100 * result.confidence_level:g} %"
     rows = []
@@ -496,6 +512,11 @@ def write_fit_plot(path, fits, title: str = "", overwrite: bool = False, referen
         FileExistsError: if ``path`` exists and ``overwrite`` is False.
         ValueError: for a suffix that is not an image format.
     """
+    import numpy as np
+
+    from ..fit import capillary
+    from ..io import agg_figure, check_can_write, check_plot_suffix
+
     fits = list(fits) if isinstance(fits, list | tuple) else [fits]
     path = check_can_write(path, overwrite)
     check_plot_suffix(path)
@@ -592,8 +613,11 @@ def _entry(args, name: str) -> Entry | None:
 
 
 def _run_capillary(args: argparse.Namespace) -> int:
-    if args.plot is not None:  # refuse before computing anything
-        check_can_write(args.plot, args.force)
+    from ..io import check_plot_suffix
+    from .common import check_outputs
+
+    check_outputs({"--plot": args.plot}, args.force, inputs={"DATA.csv": args.data})  # before computing
+    if args.plot is not None:
         check_plot_suffix(args.plot, "--plot")
     data = load_capillary(
         args.data,

@@ -7,8 +7,7 @@ import json
 import math
 import sys
 import warnings
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .common import PROG, PipeJob, add_flow_options, add_ink_parameter_options, merge, read_config, resolve
 
@@ -36,6 +35,15 @@ SOLUTION_FIELDS = (
     ("mean_shear_stress", "Pa"),
 )
 DEFAULT_POINTS = 201
+#: Plausible ranges of extrusion printing, for notes (not errors): a value outside is most likely a unit slip.
+PLAUSIBLE_RADIUS = (1e-6, 5e-3)  # m: 1 µm .. 5 mm (a 14G tip is 0.77 mm)
+PLAUSIBLE_LENGTH = (1e-4, 1.0)  # m: 0.1 mm .. 1 m
+PLAUSIBLE_MEAN_VELOCITY = 1.0  # m/s: printing speeds are mm/s to cm/s
+INK_DENSITY = 1000.0  # kg/m^3, for the Reynolds-number note (water-like hydrogels)
+LAMINAR_REYNOLDS = 2000.0  # pipe flow becomes turbulent above Re ~ 2000-2300
+
+if TYPE_CHECKING:  # numpy and JAX are imported where they are used: `jaxprint --help` stays light
+    import numpy as np
 
 
 def add_parser(commands) -> None:
@@ -127,6 +135,8 @@ def solve(job: PipeJob):
 
 def profiles(solution, points: int = DEFAULT_POINTS) -> dict[str, np.ndarray]:
     """Radial profiles on ``points`` radii from the axis to the wall (SI units, keys with units)."""
+    import numpy as np
+
     if points < 2:
         raise ValueError(f"profiles: 'points' = {points} is too few; need at least 2 radii")
     r = np.linspace(0.0, float(solution.radius), points)
@@ -174,10 +184,14 @@ def summary_table(solution, job: PipeJob) -> str:
 
 
 def notes(solution, job: PipeJob) -> list[str]:
-    """Warnings about the validity of a solution (extrapolated viscosities)."""
+    """Warnings about the validity of a solution: extrapolated viscosities and implausible magnitudes (a needle
+    far from printing sizes, a mean velocity above 1 m/s, a Reynolds number beyond laminar flow) that most
+    likely come from a unit slip. Notes, not errors: the solution itself is exact for the numbers given."""
+    import numpy as np
+
     from .. import rheology
 
-    found = []
+    found = _plausibility_notes(solution, job)
     rate = float(solution.wall_shear_rate)
     if job.method == "piecewise" and bool(solution.beyond_range):
         found.append(
@@ -195,17 +209,52 @@ def notes(solution, job: PipeJob) -> list[str]:
     return found
 
 
+def _plausibility_notes(solution, job: PipeJob) -> list[str]:
+    found = []
+    labels = {key: f"--{key}" for key in ("radius", "diameter", "gauge")}
+    size = next((labels[key] for key in labels if key in job.inputs), "the needle radius")
+    low, high = PLAUSIBLE_RADIUS
+    if not low <= job.radius <= high:
+        found.append(
+            f"the needle radius {job.radius:g} m ({size}) is far outside printing needles ({low * 1e6:g} um .. "
+            f"{high * 1e3:g} mm); check its unit (e.g. 275.5um, 0.551mm)"
+        )
+    low, high = PLAUSIBLE_LENGTH
+    if job.length is not None and not low <= job.length <= high:
+        found.append(
+            f"the needle length {job.length:g} m (--length) is far outside printing needles ({low * 1e3:g} mm .. "
+            f"{high:g} m); check its unit (e.g. 28mm)"
+        )
+    speed = float(solution.u_avg)
+    if math.isfinite(speed) and speed > PLAUSIBLE_MEAN_VELOCITY:
+        found.append(
+            f"the mean velocity u_avg = {speed:.3g} m/s exceeds {PLAUSIBLE_MEAN_VELOCITY:g} m/s, far above extrusion "
+            "printing speeds (mm/s to cm/s); check the units of the drive and the needle"
+        )
+    rate = float(solution.wall_shear_rate)
+    viscosity = float(solution.wall_shear_stress) / rate if rate > 0 else math.nan  # the wall's: the lowest
+    reynolds = INK_DENSITY * speed * 2.0 * job.radius / viscosity if viscosity > 0 else math.nan
+    if math.isfinite(speed) and reynolds > LAMINAR_REYNOLDS:
+        found.append(
+            f"the Reynolds number rho u_avg 2A / eta_wall = {reynolds:.3g} (with rho = {INK_DENSITY:g} kg/m^3) "
+            f"exceeds {LAMINAR_REYNOLDS:g}: the flow would be turbulent and this laminar solution does not apply"
+        )
+    return found
+
+
 # =========================================================================================== commands
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``jaxprint pipe`` with parsed ``args``; returns the exit status."""
-    from ..io import check_can_write, check_plot_suffix, write_profiles_csv, write_profiles_plot
+    from ..io import check_plot_suffix, write_profiles_csv, write_profiles_plot
+    from .common import check_outputs
 
-    for option in ("plot", "csv"):  # refuse before computing anything
-        path = getattr(args, option)
-        if path is not None:
-            check_can_write(path, args.force)
+    check_outputs(  # refuse before computing anything
+        {"--csv": args.csv, "--plot": args.plot},
+        args.force,
+        inputs={"--config": args.config, "--viscosity-csv": args.viscosity_csv},
+    )
     if args.plot is not None:
         check_plot_suffix(args.plot, "--plot")
     if args.points < 2:

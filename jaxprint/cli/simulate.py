@@ -51,6 +51,11 @@ def run(args: argparse.Namespace) -> int:
         if args.steps < 1:
             raise ValueError(f"--steps = {args.steps} must be >= 1")
     out = Path(args.out) if args.out else Path(f"{scene.name}.h5")
+    from .common import check_outputs
+
+    check_outputs(  # the files themselves are checked by run_scene (--resume continues an existing one)
+        {}, args.force, inputs={"SCENE.toml": path}, folders={"--out": out, "--paraview": args.paraview}
+    )
     compiled = scene_module.compile_scene(scene)
     progress = None if (args.quiet or args.json) else sys.stderr
     try:
