@@ -42,6 +42,7 @@ from . import hyperelastic
 from ._afm import solver as _solver
 from ._numerics import check_value, warn_if_float32
 from .mesh import TetMesh, reference_geometry
+from .results import RESULTS, fail_if
 
 __all__ = [
     "hertz_prefactor",
@@ -198,6 +199,11 @@ class CompressionCurve(NamedTuple):
         anchor_reaction: largest force on a pinned coordinate [N] (≈ 0: the pins only fix the gauge).
         converged: the equilibrium met the tolerance; iterations, factorisations: Newton steps and sparse LU
             factorisations spent on the point (substeps included).
+        result: :class:`jaxprint.results.RESULTS` item per point (array of shape (n_points,)): ``successful``
+            where ``converged``; ``nonfinite`` where the substep started from inverted elements (infinite
+            energy); ``max_steps_reached`` where Newton, its line search or the factorisation gave up; the
+            points after the first failure carry its reason. (These solvers run on the host, not under ``jit``:
+            material parameters are concrete and checked with ``ValueError``.)
         positions: (n_points, n_vertices, 3) deformed vertex positions [m] in the mesh's frame, or ``None``.
         radius: R = half the undeformed mesh height [m]; modulus: the volume-averaged E used for scaling [Pa].
         seconds: wall time of the whole curve [s].
@@ -214,6 +220,7 @@ class CompressionCurve(NamedTuple):
     contact_bottom: np.ndarray
     anchor_reaction: np.ndarray
     converged: np.ndarray
+    result: RESULTS
     iterations: np.ndarray
     factorisations: np.ndarray
     positions: np.ndarray | None
@@ -235,8 +242,8 @@ class IndentationCurve(NamedTuple):
         probe_height: z of the probe centre [m] (mesh frame).
         force: upward reaction on the probe [N]; force_bottom: reaction on the bottom plate [N].
         cell_stress, taylor_deformation, volume_ratio, contact_top (vertices touching the probe),
-        contact_bottom, anchor_reaction, converged, iterations, factorisations, positions, radius, modulus,
-        seconds: as in :class:`CompressionCurve`.
+        contact_bottom, anchor_reaction, converged, result, iterations, factorisations, positions, radius,
+        modulus, seconds: as in :class:`CompressionCurve`.
         probe_radius: R_p [m].
     """
 
@@ -251,6 +258,7 @@ class IndentationCurve(NamedTuple):
     contact_bottom: np.ndarray
     anchor_reaction: np.ndarray
     converged: np.ndarray
+    result: RESULTS
     iterations: np.ndarray
     factorisations: np.ndarray
     positions: np.ndarray | None
@@ -294,6 +302,10 @@ def _setup(owner: str, mesh: TetMesh, material, tolerance: float) -> _Setup:
     warn_if_float32(f"afm.{owner}")
     points = np.asarray(mesh.points, np.float64)
     n_tets = mesh.n_tetrahedra
+    # the constructor checks these; a material changed afterwards (e.g. by equinox.tree_at) is checked here
+    check_value(owner, "material.E", material.E, low=0.0, low_open=True, unit="Pa")
+    check_value(owner, "material.nu", material.nu, low=-1.0, high=0.5, low_open=True, high_open=True)
+    check_value(owner, "material.w", material.w, low=0.0, high=1.0)
     for name in ("E", "nu", "w"):
         shape = np.shape(getattr(material, name))
         if shape not in ((), (n_tets,)):
@@ -395,7 +407,18 @@ def _finish(owner: str, setup: _Setup, points: list[_Point], keep_positions: boo
     if keep_positions:
         positions = np.stack([p.positions * setup.radius + setup.offset for p in points])
     scale_force = setup.modulus * setup.radius**2
-    return stress * setup.modulus, taylor, ratio, anchor * scale_force, converged, positions
+    return stress * setup.modulus, taylor, ratio, anchor * scale_force, converged, positions, _results(points)
+
+
+def _results(points: list[_Point]) -> RESULTS:
+    """RESULTS per point: the first failure's reason from that point on (the walk stops there)."""
+    converged = np.array([p.converged for p in points], bool)
+    result = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, converged.shape), RESULTS.successful)
+    if np.all(converged):
+        return result
+    first = int(np.argmin(converged))
+    reason = RESULTS.nonfinite if "inverted" in points[first].message else RESULTS.max_steps_reached
+    return fail_if(result, ~converged, reason)
 
 
 def compress(
@@ -465,7 +488,7 @@ def compress(
             force[i] = -float(np.sum(gz[p.active.top]))
             bottom_force[i] = float(np.sum(gz[p.active.bottom]))
             top_count[i], bottom_count[i] = int(np.sum(p.active.top)), int(np.sum(p.active.bottom))
-    stress, taylor, ratio, anchor, converged, positions = _finish(
+    stress, taylor, ratio, anchor, converged, positions, result = _finish(
         "compress", setup, points, keep_positions, throw
     )
     scale_force = setup.modulus * setup.radius**2
@@ -481,6 +504,7 @@ def compress(
         contact_bottom=bottom_count,
         anchor_reaction=anchor,
         converged=converged,
+        result=result,
         iterations=np.array([p.iterations for p in points]),
         factorisations=np.array([p.factorisations for p in points]),
         positions=positions,
@@ -563,7 +587,7 @@ def indent(
             top_count[i] = int(np.sum(p.active.probe))
             bottom_force[i] = float(np.sum(p.gradient[:, 2][p.active.bottom]))
             bottom_count[i] = int(np.sum(p.active.bottom))
-    stress, taylor, ratio, anchor, converged, positions = _finish(
+    stress, taylor, ratio, anchor, converged, positions, result = _finish(
         "indent", setup, points, keep_positions, throw
     )
     scale_force = setup.modulus * radius**2
@@ -579,6 +603,7 @@ def indent(
         contact_bottom=bottom_count,
         anchor_reaction=anchor,
         converged=converged,
+        result=result,
         iterations=np.array([p.iterations for p in points]),
         factorisations=np.array([p.factorisations for p in points]),
         positions=positions,

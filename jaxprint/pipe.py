@@ -28,6 +28,11 @@ Flow-rate input solves ln Q(β) = ln Q* for ln β by safeguarded Newton with the
 d ln Q/d ln β = π A³ γ̇_w/Q − 3 (from the Rabinowitsch–Mooney form), and differentiates the solution
 implicitly. Everything is float64-accurate (enable ``jax_enable_x64``), jittable, vmappable and differentiable
 with respect to every ink parameter, the radius, G or Q.
+
+Every solution carries ``result`` (:class:`jaxprint.results.RESULTS`, an array leaf of the solution's shape):
+``successful``, ``invalid_parameter`` (a traced ink parameter outside ``ink.valid()``, or a radius or drive
+<= 0; concrete ones raise ``ValueError`` first), ``stress_limit`` (σ_w at or above the ink's stress limit),
+``nonfinite`` or ``max_steps_reached`` (the flow-rate iteration missed Q* by more than 1e-9 relative).
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from ._numerics import (
     safe_pow,
     warn_if_float32,
 )
+from .results import RESULTS, fail_if, invalid_if, raise_if_failed
 from .rheology import AbstractInk, Newtonian, PowerLaw, Tabulated
 
 __all__ = ["PipeSolution", "PiecewiseTable", "solve", "flow_rate", "pressure_gradient_for_flow_rate"]
@@ -123,8 +129,11 @@ class PipeSolution(eqx.Module):
         mean_shear_rate: area average of γ̇ [1/s] (S-65/S-66).
         mean_viscosity: area average of η [Pa s] (S-67–S-71; ``inf`` for a power law with n <= 1/3).
         mean_shear_stress: area average of σ, −G A/3 [Pa] (S-74).
-        converged: True if the solve is valid (wall stress below the ink's stress limit, inversions and the
-            flow-rate iteration converged, finite results).
+        result: :class:`jaxprint.results.RESULTS` item per solve: ``successful``, ``invalid_parameter``
+            (traced ink parameter outside ``ink.valid()``, radius or drive <= 0), ``stress_limit`` (wall stress
+            at or above the ink's stress limit), ``nonfinite`` (a non-finite or non-positive Q, u_max, γ̇_w or
+            mean γ̇), ``max_steps_reached`` (flow-rate iteration off Q* by more than 1e-9 relative). The
+            numbers of a non-successful solve are not meaningful.
         iterations: Newton iterations of the flow-rate solve (0 for pressure input).
         beyond_range: True if γ̇_w lies outside the range where the viscosity is known: ``shear_rate_range``
             for the piecewise method, the measured points for a ``Tabulated`` ink (the ink is then
@@ -147,13 +156,18 @@ class PipeSolution(eqx.Module):
     mean_shear_rate: jax.Array
     mean_viscosity: jax.Array
     mean_shear_stress: jax.Array
-    converged: jax.Array
+    result: RESULTS
     iterations: jax.Array
     beyond_range: jax.Array
     table: PiecewiseTable | None
     method: str = eqx.field(static=True)
     quadrature_order: int = eqx.field(static=True)
     panels: int = eqx.field(static=True)
+
+    @property
+    def converged(self) -> jax.Array:
+        """Boolean array: ``result == RESULTS.successful``."""
+        return self.result == RESULTS.successful
 
     # ---------------------------------------------------------------------------------------- profiles
     def _check_radii(self, r):
@@ -607,8 +621,10 @@ def solve(
         shear_rate_range: piecewise method: (Γ̇_first, Γ̇_last) [1/s] of the interpolation (tool defaults).
         quadrature_order, panels: exact method: Gauss–Legendre nodes per panel and number of panels in ln γ̇
             (the defaults give ~1e-15 relative accuracy on the ``pipe.md`` cases; see docs/benchmarks.md).
-        throw: raise if the solve is invalid (e.g. the wall stress exceeds a saturating ink's stress limit).
-            With ``throw=False`` inspect ``solution.converged`` instead (useful inside ``vmap``).
+        throw: raise if the solve is not successful (e.g. the wall stress exceeds a saturating ink's stress
+            limit, or a traced parameter is invalid): ``ValueError`` for concrete inputs, an ``equinox`` runtime
+            error (``raise_if_failed``) under ``jit``. With ``throw=False`` read ``solution.result`` (or
+            ``solution.converged``) instead (useful inside ``vmap``: each point has its own result).
 
     Needs float64 (``jax_enable_x64``). Jittable, vmappable, and differentiable in every array argument and
     every ink parameter (the flow-rate solve by implicit differentiation).
@@ -673,6 +689,11 @@ def solve(
 
 
 def _raise_invalid(solution: PipeSolution, by_flow_rate: bool):
+    if np.any(np.asarray(solution.result == RESULTS.invalid_parameter)):
+        raise ValueError(
+            f"pipe.solve: {type(solution.ink).__name__} parameters outside their valid ranges (ink.valid() is "
+            f"False; the model was built without its constructor's checks, e.g. by equinox.tree_at): {solution.ink}"
+        )
     limit = np.asarray(solution.ink.stress_limit())
     tau_w = np.asarray(solution.wall_shear_stress)
     if np.any(tau_w >= limit):
@@ -698,9 +719,17 @@ def _solve_compiled(ink, radius, drive, config: _Config, by_flow_rate: bool, thr
     (q, u_max, rate_w, mean_rate, mean_eta), table = _fields(ink, beta, radius, config)
     tau_w = beta * radius
     values = (q, u_max, rate_w, mean_rate)
-    converged = (tau_w < limit) & jnp.all(jnp.stack([jnp.isfinite(v) & (v > 0) for v in values]), axis=0)
+    shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in (q, tau_w, limit)))
+    # the first failing reason wins: parameters, then the stress limit, then the numbers, then the iteration
+    result = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, shape), RESULTS.successful)
+    valid_drive = jnp.isfinite(radius) & (radius > 0) & jnp.isfinite(drive) & (drive > 0)
+    result = invalid_if(result, ~(ink.valid() & valid_drive))
+    result = fail_if(result, tau_w >= limit, RESULTS.stress_limit)
+    finite = jnp.all(jnp.stack([jnp.broadcast_to(jnp.isfinite(v) & (v > 0), shape) for v in values]), axis=0)
+    result = fail_if(result, ~finite, RESULTS.nonfinite)
     if by_flow_rate:
-        converged &= jnp.abs(q / drive - 1.0) < 1e-9
+        result = fail_if(result, ~(jnp.abs(q / drive - 1.0) < 1e-9), RESULTS.max_steps_reached)
+    converged = result == RESULTS.successful
     if table is not None:
         beyond = (rate_w > config.shear_rate_last) | (rate_w < config.shear_rate_first)
     elif isinstance(ink, Tabulated):
@@ -709,12 +738,7 @@ def _solve_compiled(ink, radius, drive, config: _Config, by_flow_rate: bool, thr
         beyond = (log_rate_w > knots[-1]) | (log_rate_w < knots[0])
     else:
         beyond = jnp.zeros_like(converged)
-    if throw:
-        q = eqx.error_if(
-            q,
-            ~converged,
-            "pipe.solve: no valid solution (wall stress beyond the ink's stress limit, or a non-finite result)",
-        )
+    q = raise_if_failed(q, result, throw)
     return PipeSolution(
         ink=ink,
         radius=radius,
@@ -727,7 +751,7 @@ def _solve_compiled(ink, radius, drive, config: _Config, by_flow_rate: bool, thr
         mean_shear_rate=mean_rate,
         mean_viscosity=mean_eta,
         mean_shear_stress=2.0 * tau_w / 3.0,
-        converged=converged,
+        result=result,
         iterations=iterations,
         beyond_range=beyond,
         table=table,

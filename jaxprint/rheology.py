@@ -14,8 +14,9 @@ Shear rates are the scalar strain rate γ̇ = sqrt(2 Ṡ:Ṡ) (thesis (2.6), pub
 
 All models need a strictly increasing flow curve σ(γ̇) for a well-posed pipe flow (``pipe.md`` §1); a model
 whose flow curve is not strictly increasing is rejected at construction with an error that names the
-parameter. Parameters are checked when they are concrete; under ``jit``/``vmap`` tracing the checks are
-skipped (construct and check outside, or read the solvers' status fields).
+parameter. Parameters are checked when they are concrete; under ``jit``/``vmap`` tracing they cannot raise, so
+every model has ``valid()``, the same ranges as a traced boolean array (broadcast over the parameters), which
+the solvers fold into their ``result`` as ``RESULTS.invalid_parameter`` (:mod:`jaxprint.results`).
 """
 
 from __future__ import annotations
@@ -48,6 +49,16 @@ def _as_float(value) -> jax.Array:
     return jnp.asarray(value, dtype=jnp.result_type(float))
 
 
+def _positive(x) -> jax.Array:
+    """x > 0 and finite (traced check)."""
+    return jnp.isfinite(x) & (x > 0)
+
+
+def _in_range(x, low, high) -> jax.Array:
+    """low <= x <= high and finite (traced check)."""
+    return jnp.isfinite(x) & (x >= low) & (x <= high)
+
+
 class AbstractInk(eqx.Module):
     """A generalized Newtonian fluid: viscosity as a function of the scalar shear rate."""
 
@@ -66,6 +77,12 @@ class AbstractInk(eqx.Module):
     @abc.abstractmethod
     def _shear_rate_at_positive_stress(self, stress):
         """Inverse flow curve for 0 <= σ < stress_limit (no input checks)."""
+
+    def valid(self) -> jax.Array:
+        """Boolean array, True where the parameters lie in their valid ranges (the ranges the constructor
+        checks for concrete values; works on traced parameters, under ``jit``/``vmap``). Every model of this
+        module overrides it; the default (for models defined elsewhere) accepts any parameters."""
+        return jnp.asarray(True)
 
     def _log_shear_rate_bracket(self, log_stress):
         """(lower, upper) bounds of ln γ̇(σ) used to safeguard the Newton inversion."""
@@ -219,6 +236,10 @@ class Newtonian(AbstractInk):
     def _shear_rate_at_positive_stress(self, stress):
         return stress / self.eta
 
+    def valid(self):
+        """η > 0 (finite)."""
+        return _positive(self.eta)
+
 
 class PowerLaw(AbstractInk):
     """Ostwald–de Waele power-law fluid, η = m γ̇^(n−1) (thesis (2.7)).
@@ -257,6 +278,10 @@ class PowerLaw(AbstractInk):
 
     def _shear_rate_at_positive_stress(self, stress):
         return safe_pow(stress / self.m, 1.0 / self.n)
+
+    def valid(self):
+        """m > 0, n > 0 (finite)."""
+        return _positive(self.m) & _positive(self.n)
 
 
 def cross_viscosity(eta0, eta_inf, K, alpha, shear_rate):
@@ -341,6 +366,16 @@ class Cross(AbstractInk):
         generic = invert_flow_curve(generic_ink, stress)
         return jnp.where(saturates, closed, generic)
 
+    def valid(self):
+        """η0 > 0, K > 0, α in [0, 1], η∞ in [0, η0) (thesis (2.8); all finite)."""
+        return (
+            _positive(self.eta0)
+            & _positive(self.K)
+            & _in_range(self.alpha, 0.0, 1.0)
+            & _in_range(self.eta_inf, 0.0, jnp.inf)
+            & (self.eta_inf < self.eta0)
+        )
+
 
 class CarreauYasuda(AbstractInk):
     """Carreau–Yasuda model η = η∞ + (η0 − η∞)/[1 + (K γ̇)^a1]^(a2/a1) (pub1 eq. (9)/(S-87), thesis (2.12)).
@@ -385,7 +420,9 @@ class CarreauYasuda(AbstractInk):
         self.a2 = _as_float(a2)
 
     def viscosity(self, shear_rate):
-        return carreau_yasuda_viscosity(self.eta0, self.eta_inf, self.K, self.a1, self.a2, _as_float(shear_rate))
+        return carreau_yasuda_viscosity(
+            self.eta0, self.eta_inf, self.K, self.a1, self.a2, _as_float(shear_rate)
+        )
 
     def log_stress(self, log_shear_rate):
         log_x = self.a1 * (jnp.log(self.K) + log_shear_rate)
@@ -425,6 +462,37 @@ class CarreauYasuda(AbstractInk):
         generic_ink = eqx.tree_at(lambda m: m.a2, self, jnp.where(saturates, 0.5, self.a2))
         generic = invert_flow_curve(generic_ink, stress)
         return jnp.where(saturates, closed, generic)
+
+    def valid(self):
+        """η0 > 0, η∞ in [0, η0), K > 0, a1 > 0, a2 >= 0 (all finite), and for a2 > 1 a strictly increasing flow
+        curve: d ln σ/d ln γ̇ = 1 − a2 X/(1 + X) · τ/(η∞ + τ) > 0 with X = (Kγ̇)^a1, τ = (η0 − η∞)(1 + X)^(−a2/a1)
+        (``pipe.md`` §1), checked on ln X in [−40, 40] (801 points; the constructor's concrete check samples
+        ln γ̇ in [−40, 40])."""
+        basic = (
+            _positive(self.eta0)
+            & _in_range(self.eta_inf, 0.0, jnp.inf)
+            & (self.eta_inf < self.eta0)
+            & _positive(self.K)
+            & _positive(self.a1)
+            & _in_range(self.a2, 0.0, jnp.inf)
+        )
+        log_x = jnp.asarray(_CY_LOG_X, dtype=jnp.result_type(self.a2))
+        shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in (self.eta0, self.eta_inf, self.a1, self.a2)))
+        e0, ei, a1, a2 = (
+            jnp.broadcast_to(v, shape)[..., None] for v in (self.eta0, self.eta_inf, self.a1, self.a2)
+        )
+        fraction = jax.nn.sigmoid(log_x)  # X/(1 + X)
+        log_term = jnp.log(jnp.where(e0 > ei, e0 - ei, 1.0)) - (
+            a2 / jnp.where(a1 > 0, a1, 1.0)
+        ) * jnp.logaddexp(0.0, log_x)
+        term = jnp.exp(log_term)
+        slope = 1.0 - a2 * fraction * term / (ei + term)
+        monotone = (self.eta_inf > 0) & jnp.all(slope > 0, axis=-1)
+        return basic & ((self.a2 <= 1.0) | monotone)
+
+
+#: ln X samples of the traced monotonicity check of a Carreau–Yasuda model with a2 > 1 (``CarreauYasuda.valid``).
+_CY_LOG_X = np.linspace(-40.0, 40.0, 801)
 
 
 def _plateau_or_power_law_guess(log_stress, log_rate_plateau, eta_drop, K, exponent):
@@ -550,6 +618,14 @@ class Tabulated(AbstractInk):
 
     def _shear_rate_at_positive_stress(self, stress):
         return invert_flow_curve(self, stress)
+
+    def valid(self):
+        """At least 2 finite points with strictly increasing ln γ̇ and ln σ (the constructor's checks)."""
+        x, y = jnp.asarray(self.log_shear_rate), jnp.asarray(self.log_stress_points)
+        finite = jnp.all(jnp.isfinite(x), axis=-1) & jnp.all(jnp.isfinite(y), axis=-1)
+        return (
+            finite & jnp.all(jnp.diff(x, axis=-1) > 0, axis=-1) & jnp.all(jnp.diff(y, axis=-1) > 0, axis=-1)
+        )
 
 
 MODELS: dict[str, type[AbstractInk]] = {

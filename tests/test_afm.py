@@ -315,3 +315,41 @@ def test_compress_rejects_wrong_material_shape():
         afm.compress(small, hyperelastic.MooneyRivlin(E=np.ones(3)), [0.1])
     with pytest.raises(ValueError, match="probe_radius"):
         afm.indent(small, hyperelastic.MooneyRivlin(), -1.0, [0.1])
+
+
+# ---------------------------------------------------------------------------------------------- results
+
+
+def test_curves_carry_a_result_per_point(curves):
+    from jaxprint.results import RESULTS
+
+    for curve in curves.values():
+        ok = np.asarray(curve.result == RESULTS.successful)
+        assert ok.shape == (len(DEFORMATIONS),) and np.all(ok)
+        np.testing.assert_array_equal(ok, curve.converged)
+
+
+def test_failed_points_say_why():
+    from jaxprint.results import RESULTS
+
+    small = mesh.default_sphere(0.3)
+    with pytest.warns(RuntimeWarning, match="no equilibrium"):
+        curve = afm.compress(
+            small,
+            hyperelastic.MooneyRivlin(),
+            [0.1, 0.2],
+            max_iterations=1,
+            max_halvings=0,
+            keep_positions=False,
+        )
+    assert not np.any(curve.converged)
+    assert np.all(np.asarray(curve.result == RESULTS.max_steps_reached))
+
+
+def test_material_changed_after_construction_is_checked():
+    import equinox as eqx
+
+    small = mesh.default_sphere(0.3)
+    bad = eqx.tree_at(lambda m: m.nu, hyperelastic.MooneyRivlin(), jnp.asarray(0.7))
+    with pytest.raises(ValueError, match="material.nu"):
+        afm.compress(small, bad, [0.1])

@@ -529,7 +529,7 @@ def test_stress_limit_reported():
     gs = jnp.array([-1.0e6, -2.1e6])
     ok = jax.vmap(lambda g: pipe.solve(ink, 1e-4, pressure_gradient=g, throw=False).converged)(gs)
     assert list(np.asarray(ok)) == [True, False]
-    with pytest.raises(Exception, match="no valid solution"):
+    with pytest.raises(Exception, match="stress limit"):
         jax.jit(lambda g: pipe.solve(ink, 1e-4, pressure_gradient=g).flow_rate)(-2.1e6).block_until_ready()
 
 

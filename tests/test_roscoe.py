@@ -18,9 +18,9 @@ import pytest
 from scipy.optimize import brentq
 from scipy.special import elliprd
 
-from jaxprint.cli import roscoe as _cli_roscoe
 from jaxprint import pipe, rheology, roscoe
 from jaxprint._roscoe import shear as shear_internals
+from jaxprint.cli import roscoe as _cli_roscoe
 
 SQRT3 = np.sqrt(3.0)
 
@@ -740,6 +740,20 @@ def test_shape_family_curve_matches_pointwise(batch):
         roscoe.steady_shear_curve(jnp.array([0.9, 0.95]), family=family)  # 2 points: the compiled size
     # saturating viscosity ratio: no fold, the shape saturates (θ → 0) instead
     assert np.isinf(float(roscoe.capillary_number_limit(1.0, 5.0)))
+
+
+def test_pointwise_agrees_with_curve_for_a_viscous_interior():
+    """Issue 13: at φ = 1e3, steady_shear reported "no steady state" for Ca >= 0.1 where steady_shear_curve
+    converges. The continuation started from the linear theory at Ca = 0.2, where for φ >> 1 it is far off
+    (θ = π/4 − (3 + 2φ)Ca/4 is valid for (3 + 2φ)Ca <~ 1); it now starts at 0.2·5/(3 + 2φ)."""
+    ca = jnp.array([0.1, 0.3, 1.0, 3.0])
+    pointwise = roscoe.steady_shear(ca, 1.0, 1e3, throw=False)
+    curve = roscoe.steady_shear_curve(ca, 1.0, 1e3, throw=False)
+    assert np.all(np.asarray(pointwise.converged)) and np.all(np.asarray(curve.converged))
+    np.testing.assert_allclose(np.asarray(pointwise.stretches), np.asarray(curve.stretches), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(pointwise.inclination), np.asarray(curve.inclination), rtol=1e-9)
+    # the shape saturates at D ≈ 1.25/φ while θ → 0
+    np.testing.assert_allclose(np.asarray(pointwise.taylor_deformation), 1.25e-3, rtol=2e-3)
 
 
 # ---------------------------------------------------------------------------------------------- elongation

@@ -31,8 +31,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._numerics import check_value, is_concrete, warn_if_float32
+from ..results import RESULTS, invalid_if, raise_if_failed
 from .jeffery import DUPLICATION_STEPS, integrals_from_squares
-from .shear import STATUS_CONVERGED, STATUS_NO_STEADY_STATE, padded, unpad
+from .shear import STATUS_CONVERGED, STATUS_NO_STEADY_STATE, padded, status_code, unpad
 
 __all__ = ["ElongationState", "steady_elongation", "elongation_limit"]
 
@@ -58,9 +59,13 @@ class ElongationState(eqx.Module):
         von_mises: σ_vM/µ = |σ11 − σ22|/µ [-].
         limit: the largest σ̄_elong/µ with a steady state on this branch [-] (``inf`` if h has no maximum for
             α1 in [1e-4, 1e4]).
-        converged: True where a steady state was found (outputs NaN elsewhere).
-        status: STATUS_CONVERGED (0) or STATUS_NO_STEADY_STATE (1: beyond ``limit``).
+        result: :class:`jaxprint.results.RESULTS` item per point: ``successful``, ``no_steady_state`` (beyond
+            ``limit``) or ``invalid_parameter`` (traced σ̄_elong/µ < 0, w outside [0, 1], or non-finite);
+            outputs NaN wherever it is not ``successful``.
         branch: ``"compressive"`` or ``"tensile"`` (static).
+
+    Properties: ``converged`` (``result == RESULTS.successful``) and the legacy integer ``status`` (0, 1 no
+    steady state, 3 invalid parameter; ``jaxprint._roscoe.shear.status_code``).
     """
 
     stress_ratio: jax.Array
@@ -69,9 +74,18 @@ class ElongationState(eqx.Module):
     principal_stresses: jax.Array
     von_mises: jax.Array
     limit: jax.Array
-    converged: jax.Array
-    status: jax.Array
+    result: RESULTS
     branch: str = eqx.field(static=True)
+
+    @property
+    def converged(self) -> jax.Array:
+        """Boolean array: ``result == RESULTS.successful``."""
+        return self.result == RESULTS.successful
+
+    @property
+    def status(self) -> jax.Array:
+        """Legacy integer status: 0 successful, 1 no steady state, 3 invalid parameter."""
+        return status_code(self.result)
 
 
 def _balance(q, w, sign, steps):
@@ -169,8 +183,18 @@ def _solve_jvp(sign, steps, primals, tangents):
 @eqx.filter_jit
 def _elongation_compiled(ratio, w, sign: float, steps: int, branch: str, throw: bool):
     """States for flat (padded) arrays of σ̄/µ and w."""
-    q, limit, status, _ = jax.vmap(lambda r, w_: _solve(_TWO_OVER_SQRT3 * r, w_, sign, steps))(ratio, w)
-    ok = status == STATUS_CONVERGED
+
+    def one(r, w_):
+        invalid = ~(jnp.isfinite(r) & jnp.isfinite(w_) & (r >= 0) & (w_ >= 0) & (w_ <= 1))
+        # an invalid point is solved at a harmless stand-in (the undeformed neo-Hookean cell)
+        q, limit, status, _ = _solve(
+            _TWO_OVER_SQRT3 * jnp.where(invalid, 0.0, r), jnp.where(invalid, 1.0, w_), sign, steps
+        )
+        result = RESULTS.where(status == STATUS_CONVERGED, RESULTS.successful, RESULTS.no_steady_state)
+        return q, limit, invalid_if(result, invalid)
+
+    q, limit, result = jax.vmap(one)(ratio, w)
+    ok = result == RESULTS.successful
     ell = jnp.where(ok, sign * q, 0.0)
     stretches = jnp.exp(jnp.stack([ell, -0.5 * ell, -0.5 * ell], axis=-1))
     n = 2.0 * jnp.sinh(1.5 * ell) * (w * jnp.exp(0.5 * ell) + (1.0 - w) * jnp.exp(-0.5 * ell))  # σ11 − σ22
@@ -182,13 +206,10 @@ def _elongation_compiled(ratio, w, sign: float, steps: int, branch: str, throw: 
         principal_stresses=jnp.where(ok[..., None], principal, jnp.nan),
         von_mises=jnp.where(ok, jnp.abs(n), jnp.nan),
         limit=limit / _TWO_OVER_SQRT3,
-        converged=ok,
-        status=status,
+        result=result,
         branch=branch,
     )
-    if throw:
-        state = eqx.error_if(state, ~ok, "jaxprint.roscoe.steady_elongation: beyond the existence limit")
-    return state
+    return raise_if_failed(state, state.result, throw)
 
 
 def _check_branch(name, branch):
@@ -211,8 +232,10 @@ def steady_elongation(
         stress_ratio: σ̄_elong/µ >= 0 [-], with σ̄_elong = η(√3|ξ|)·√3|ξ| (pub3 (17)).
         w: Mooney–Rivlin weight in [0, 1] (pub3: 1).
         branch: ``"compressive"`` (α1 < 1, the nozzle exit) or ``"tensile"`` (α1 > 1, (18) as printed).
-        throw: raise (concrete inputs; ``equinox`` runtime error under ``jit``) beyond the existence limit;
-            with ``throw=False`` read ``status`` (the outputs are NaN there).
+        throw: raise (``ValueError`` for concrete inputs; an ``equinox`` runtime error under ``jit``, through
+            :func:`jaxprint.results.raise_if_failed`) if some point is not successful; with ``throw=False`` read
+            ``result`` (the outputs are NaN there). Traced inputs outside their ranges give
+            ``RESULTS.invalid_parameter``.
 
     Broadcasts ``stress_ratio`` and ``w``; jittable, vmappable, differentiable (implicit differentiation).
     Linear regime α1 ≈ 1 ± (5/2)η0|ξ|/µ. Needs float64.

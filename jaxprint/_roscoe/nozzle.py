@@ -7,7 +7,7 @@ pub3 (16)–(17) and the balance (18).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import equinox as eqx
 import jax
@@ -15,10 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._numerics import check_value, is_concrete
+from ..results import RESULTS, invalid_if
 from .elongation import ElongationState, steady_elongation
-
-if TYPE_CHECKING:
-    from ..roscoe import ShearState
+from .steady import ShearState, steady_shear
 
 __all__ = [
     "NozzleShearProfile",
@@ -53,6 +52,10 @@ class NozzleShearProfile(eqx.Module):
         tank_treading_frequency: ν = (ν/κ) γ̇(r) [rad/s].
         valid: True where the local-shear picture applies, R_c <= r <= A − R_c (thesis L2868–L2874; all True
             without a cell radius).
+        result: :class:`jaxprint.results.RESULTS` item per position: the pipe solution's reason if it is not
+            successful, else ``invalid_parameter`` for a traced µ <= 0 or R_c <= 0, else ``state.result``.
+
+    ``converged`` is ``result == RESULTS.successful``.
     """
 
     radial_position: jax.Array
@@ -65,6 +68,12 @@ class NozzleShearProfile(eqx.Module):
     viscous_shear_stress: jax.Array
     tank_treading_frequency: jax.Array
     valid: jax.Array
+    result: RESULTS
+
+    @property
+    def converged(self) -> jax.Array:
+        """Boolean array: ``result == RESULTS.successful``."""
+        return self.result == RESULTS.successful
 
 
 class NozzleExitEstimate(eqx.Module):
@@ -75,12 +84,29 @@ class NozzleExitEstimate(eqx.Module):
         elongational_stress: σ̄_elong = η(√3 ε̇)·√3 ε̇ [Pa] (pub3 (17)).
         state: the :class:`ElongationState` for σ̄_elong/µ.
         von_mises_stress: σ_vM = µ·state.von_mises [Pa].
+        result: :class:`jaxprint.results.RESULTS`: the pipe solution's reason if it is not successful, else
+            ``invalid_parameter`` for a traced µ <= 0, else ``state.result``.
+
+    ``converged`` is ``result == RESULTS.successful``.
     """
 
     elongation_rate: jax.Array
     elongational_stress: jax.Array
     state: ElongationState
     von_mises_stress: jax.Array
+    result: RESULTS
+
+    @property
+    def converged(self) -> jax.Array:
+        """Boolean array: ``result == RESULTS.successful``."""
+        return self.result == RESULTS.successful
+
+
+def _combined_result(solution, invalid, state_result):
+    """The pipe solution's failure first, then ``invalid`` (traced checks here), then the state's result."""
+    own = invalid_if(state_result, invalid)
+    pipe_ok = solution.result == RESULTS.successful
+    return jax.tree_util.tree_map(lambda p, s: jnp.where(pipe_ok, s, p), solution.result, own)
 
 
 def _check_pipe(name, solution):
@@ -120,14 +146,15 @@ def nozzle_shear_profile(
     rate = solution.shear_rate(r)
     viscosity = solution.viscosity(r)
     mu = _as_float(shear_modulus)
-    from ..roscoe import steady_shear
-
     state = steady_shear(stress / mu, w, viscosity_ratio, **solver)
+    invalid = ~(jnp.isfinite(mu) & (mu > 0))
     if cell_radius is None:
         valid = jnp.ones(jnp.shape(r), dtype=bool)
     else:
         rc = _as_float(cell_radius)
         valid = (r >= rc) & (r <= solution.radius - rc)
+        invalid = invalid | ~(jnp.isfinite(rc) & (rc > 0))
+    invalid = jnp.broadcast_to(invalid, jnp.shape(state.taylor_deformation))
     return NozzleShearProfile(
         radial_position=r,
         fluid_stress=stress,
@@ -139,6 +166,7 @@ def nozzle_shear_profile(
         viscous_shear_stress=stress * state.viscous_shear_stress,
         tank_treading_frequency=rate * state.tank_treading,
         valid=valid,
+        result=_combined_result(solution, invalid, state.result),
     )
 
 
@@ -198,7 +226,7 @@ def exit_elongation(
     elongational balance (18) for σ̄_elong/µ. At the exit the centre-line flow decelerates (axial compression,
     radial extension) and the cell is oblate, so the default is the ``"compressive"`` branch (α1 < 1 along
     the axis); pub3 prints (18) with the tensile sign (``nozzle_exit.md`` §4.2). Beyond the existence limit
-    (stationary theory: unbounded strain) the state has status STATUS_NO_STEADY_STATE.
+    (stationary theory: unbounded strain) the state's result is ``RESULTS.no_steady_state``.
     """
     from .. import printing
 
@@ -210,6 +238,11 @@ def exit_elongation(
     stress = printing.exit_elongational_stress(solution)
     mu = _as_float(shear_modulus)
     state = steady_elongation(stress / mu, w, branch=branch, throw=throw)
+    invalid = jnp.broadcast_to(~(jnp.isfinite(mu) & (mu > 0)), jnp.shape(state.von_mises))
     return NozzleExitEstimate(
-        elongation_rate=rate, elongational_stress=stress, state=state, von_mises_stress=mu * state.von_mises
+        elongation_rate=rate,
+        elongational_stress=stress,
+        state=state,
+        von_mises_stress=mu * state.von_mises,
+        result=_combined_result(solution, invalid, state.result),
     )

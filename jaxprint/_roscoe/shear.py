@@ -67,6 +67,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..results import RESULTS
 from .jeffery import DUPLICATION_STEPS, integrals_from_squares
 
 #: Status codes of a steady-shear solution.
@@ -76,8 +77,13 @@ STATUS_CONVERGED = 0
 STATUS_NO_STEADY_STATE = 1
 #: Shape family only: the requested Ca lies beyond the largest stretch the family covers.
 STATUS_OUTSIDE_FAMILY = 2
+#: A (traced) parameter outside its valid range. These integer codes are the legacy ``status`` of the Roscoe
+#: states; the states carry a :class:`jaxprint.results.RESULTS` item, ``result``, and ``status`` is derived
+#: from it by :func:`status_code`.
+STATUS_INVALID_PARAMETER = 3
 
-#: The continuation starts at min(Ca, START_CAPILLARY) from the linear theory (below every fold) ...
+#: The continuation starts at min(Ca, START_CAPILLARY · min(1, 5/(3 + 2φ))) from the linear theory (below every
+#: fold; the linear theory holds for (3 + 2φ) Ca <~ 1, so a viscous interior, φ >> 1, starts lower) ...
 START_CAPILLARY = 0.2
 #: ... and, once the corrector step is below CORRECTOR_TOLERANCE, raises ln Ca by at most CONTINUATION_STEP
 #: and at most so much that a = ln ln α1 moves by MAX_BRANCH_STEP along the branch tangent.
@@ -92,6 +98,20 @@ STAGNATION_STEP = 1e-7
 LINEAR_SLOPE = 1.25
 _LOG5 = float(np.log(5.0))
 _LOG2 = float(np.log(2.0))
+
+
+def status_code(result) -> jax.Array:
+    """The legacy integer status of a RESULTS item (kept for ``state.status``): 0 successful, 1 no steady state
+    (also a non-finite or unconverged solve), 2 outside the shape family, 3 invalid parameter."""
+    return jnp.where(
+        result == RESULTS.successful,
+        STATUS_CONVERGED,
+        jnp.where(
+            result == RESULTS.outside_family,
+            STATUS_OUTSIDE_FAMILY,
+            jnp.where(result == RESULTS.invalid_parameter, STATUS_INVALID_PARAMETER, STATUS_NO_STEADY_STATE),
+        ),
+    )
 
 
 class ShearConfig(NamedTuple):
@@ -249,8 +269,15 @@ def linear_guess(log_ca, phi):
 
 
 def _newton(log_ca, w, phi, config: ShearConfig):
-    """Predictor–corrector continuation in ln Ca from min(Ca, START_CAPILLARY), Newton at every step."""
-    start = jnp.minimum(log_ca, float(np.log(START_CAPILLARY)))
+    """Predictor–corrector continuation in ln Ca from the linear theory at min(Ca, Ca_start), Newton at every step.
+
+    Ca_start = START_CAPILLARY · min(1, 5/(3 + 2φ)): the linear theory (``roscoe.md`` §6.2) is accurate for
+    (3 + 2φ) Ca <~ 1 (its θ = π/4 − (3 + 2φ)Ca/4), so for a viscous interior (φ >> 1, where the shape
+    saturates at D ~ 1.25/φ) the path starts lower; starting at Ca = 0.2 there left Newton ~50× off in ln α1
+    and ~3 e-folds off in tan θ, and it ran out of iterations ("no steady state") for φ = 1e3, Ca >= 0.1.
+    """
+    scale = jnp.minimum(1.0, 5.0 / (3.0 + 2.0 * phi))
+    start = jnp.minimum(log_ca, float(np.log(START_CAPILLARY)) + jnp.log(scale))
     z0 = linear_guess(start, phi)
     e2 = jnp.asarray([0.0, 1.0, 0.0], dtype=z0.dtype)
 
