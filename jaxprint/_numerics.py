@@ -135,5 +135,5 @@ def check_value(
     if high is not None:
         bad |= (arr >= high) if high_open else (arr > high)
     if np.any(bad):
-        shown = arr[bad].ravel()[0] if arr.ndim else float(arr)
+        shown = float(arr[bad].ravel()[0]) if arr.ndim else float(arr)
         raise ValueError(f"{owner}: parameter '{name}' = {shown!r} is outside the valid range {valid}")

@@ -703,6 +703,11 @@ def _raise_invalid(solution: PipeSolution, by_flow_rate: bool):
             "a2 = 1 with eta_inf = 0); no steady flow exists. Valid: wall stress below the limit"
         )
     what = "flow-rate iteration did not converge" if by_flow_rate else "non-finite result"
+    if np.asarray(solution.wall_shear_stress).dtype == np.float32:
+        raise ValueError(
+            f"pipe.solve: no valid solution ({what}) in float32: the solver needs float64 precision (enable "
+            "jax.config.update('jax_enable_x64', True) before creating arrays)"
+        )
     raise ValueError(f"pipe.solve: no valid solution ({what}); inputs out of the representable range?")
 
 

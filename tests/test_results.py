@@ -215,3 +215,28 @@ def test_helpers_take_arrays():
     result = fail_if(result, jnp.array([True, True, False]), RESULTS.nonfinite)  # the first reason wins
     assert _codes(result) == [_code(RESULTS.nonfinite), INVALID, SUCCESSFUL]
     assert message(RESULTS.successful) == "successful"
+
+
+def test_float32_failures_blame_the_precision():
+    """In float32 (x64 off, a fresh process) a Roscoe state that float64 finds (Ca = 0.1, w = 0) fails; the
+    message must name float32 precision, not a fold of the branch."""
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings; warnings.simplefilter('ignore')\n"
+        "from jaxprint import roscoe\n"
+        "try:\n"
+        "    s = roscoe.steady_shear(0.1, w=0.0)\n"
+        "    print('CONVERGED' if bool(s.converged) else 'NOT')\n"
+        "except ValueError as e:\n"
+        "    print('ERROR', e)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    if text.startswith("ERROR"):
+        assert "float32" in text and "fold" not in text, text
+    else:  # float32 happened to converge on this machine: then nothing is mis-blamed
+        assert text.startswith("CONVERGED"), text

@@ -307,6 +307,12 @@ def _raise_no_steady_state(name, state: ShearState):
             "no steady tank-treading state: for small w the branch has a maximum capillary number (a fold, e.g. "
             "Ca ≈ 0.846 for w = 0, viscosity_ratio = 1; see jaxprint.roscoe.capillary_number_limit)"
         )
+    if np.asarray(ca).dtype == np.float32 and status[0] != STATUS_INVALID_PARAMETER:
+        reason = (
+            "no converged state in float32: the Roscoe solver needs float64 precision (enable "
+            "jax.config.update('jax_enable_x64', True)); in float32 the Newton iteration stalls where float64 "
+            "converges"
+        )
     raise ValueError(f"{_OWNER}.{name}: {reason}; at {where}. Pass throw=False to get status fields instead")
 
 

@@ -434,7 +434,7 @@ def fit_table(fit, description: str = "") -> str:
         f"goodness of fit: N = {result.n_points}, dof = {result.dof}, residual scale = {scale_text}",
         f"                 RSS = {result.rss:.4g}, AIC = {result.aic:.2f}, AICc = {_criterion(result.aicc)}, "
         f"BIC = {result.bic:.2f}",
-        f"optimiser: {'converged' if result.converged else 'NOT converged'} after {result.iterations} iterations",
+        f"optimiser: {_optimiser_outcome(result)} after {result.iterations} iterations",
         f"wall shear rates of the data under the fitted ink: {np.min(fit.wall_shear_rate):.4g} ... "
         f"{np.max(fit.wall_shear_rate):.4g} 1/s",
     ]
@@ -656,3 +656,12 @@ def _run_capillary(args: argparse.Namespace) -> int:
             path = write_fit_plot(args.plot, plotted, title, overwrite=args.force)
             print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _optimiser_outcome(result) -> str:
+    """'converged', or 'NOT converged: <the RESULTS message>' (e.g. the data do not determine a parameter)."""
+    if result.converged:
+        return "converged"
+    from ..results import message
+
+    return f"NOT converged: {message(result.result)}"
