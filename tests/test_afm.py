@@ -119,6 +119,7 @@ def test_hertz_bad_input(call, name):
 # ---------------------------------------------------------------------------------------------- solver parts
 
 
+@pytest.mark.slow
 def test_assembled_hessian_against_autodiff_hvp_and_lu():
     # the sparse Hessian (element blocks by jax.hessian of U(F), summed into the CSR pattern) times a vector
     # equals the Hessian-vector product jvp(grad W) of the total energy (independent: no assembly), to
@@ -160,6 +161,7 @@ def test_assembled_hessian_against_autodiff_hvp_and_lu():
 # ---------------------------------------------------------------------------------------------- compression
 
 
+@pytest.mark.slow
 def test_compression_matches_spec_mesh_table(curves):
     # spec §9.5 mesh-sensitivity row (h = 0.2, same gmsh mesh): ±10 % for δ <= 0.1 (several nearly
     # equivalent contact sets at small δ, load-path dependent), ±5 % for 0.2–0.5 (the spec's tolerances)
@@ -171,6 +173,7 @@ def test_compression_matches_spec_mesh_table(curves):
         assert f[i] == pytest.approx(ref, rel=tol), delta
 
 
+@pytest.mark.slow
 def test_compression_hertz_limit(curves):
     # spec §9.5: linear tetrahedra are stiffer than Hertz at small δ; 1.0 <= f/f_Hertz <= 1.5 at δ ∈ [0.05, 0.1]
     c = curves[1.0]
@@ -207,6 +210,7 @@ def test_lower_w_is_stiffer_with_an_earlier_upturn(curves):
     assert ratio[5] == pytest.approx(2.075 / 1.443, rel=0.05)
 
 
+@pytest.mark.slow
 def test_force_scales_as_E_R_squared():
     # F = E R² f(δ) exactly (spec §9.5): R × 2 and E × 3 multiply F by 12 to round-off
     small = mesh.default_sphere(0.3)
@@ -223,6 +227,7 @@ def test_force_scales_as_E_R_squared():
     assert np.max(big.positions[1][:, 2]) == pytest.approx(-2.0 + big.gap[1], abs=1e-12)
 
 
+@pytest.mark.slow
 def test_hard_cases_stay_finite():
     # ν = 0.499 (κ/µ ≈ 500) to 75 % compression (pub4's range), and w = 0 (the strongest hardening) to 60 %,
     # on the coarse mesh. (w = 0 beyond δ ≈ 0.7 converges on the h = 0.15 mesh of the master curves but not
@@ -261,6 +266,7 @@ def test_homogeneous_equivalent_nucleus_cell():
 # ---------------------------------------------------------------------------------------------- indentation
 
 
+@pytest.mark.slow
 def test_flat_probe_limit_equals_plate_compression():
     # a probe of radius 1000 R is a flat plate to ~a²/(2 R_p): its indentation d is the plate compression
     # Δ = 2R δ (the cell rests on the bottom plate in both); agreement to 1e-3 (measured 4e-4)

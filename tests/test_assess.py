@@ -17,6 +17,7 @@ def newtonian():
     return solution, cells, assess(solution, cells, length=LENGTH)
 
 
+@pytest.mark.slow
 def test_estimates_closed_forms(newtonian):
     solution, cells, result = newtonian
     assert [row[0] for row in result.estimates] == list(ESTIMATES)
@@ -28,6 +29,7 @@ def test_estimates_closed_forms(newtonian):
     assert result.estimate("critical_radius") == pytest.approx(RADIUS * 200.0 / wall_stress, rel=1e-10)
 
 
+@pytest.mark.slow
 def test_roscoe_states_are_the_direct_calls(newtonian):
     solution, cells, result = newtonian
     r = np.linspace(cells.cell_radius, RADIUS - cells.cell_radius, cells.points)
@@ -50,6 +52,7 @@ def test_roscoe_states_are_the_direct_calls(newtonian):
     )
 
 
+@pytest.mark.slow
 def test_without_length_and_threshold():
     solution = pipe.solve(rheology.Newtonian(eta=ETA), RADIUS, pressure_gradient=-DROP / LENGTH)
     result = assess(solution, Cells(points=3))
@@ -69,6 +72,7 @@ def test_without_length_and_threshold():
         (Cells(max_offset=1.0), "outside the needle"),
     ],
 )
-def test_bad_cells_are_refused(newtonian, cells, match):
-    with pytest.raises(ValueError, match=match):
-        assess(newtonian[0], cells)
+def test_bad_cells_are_refused(cells, match):
+    solution = pipe.solve(rheology.Newtonian(eta=ETA), RADIUS, pressure_drop=DROP, length=LENGTH)
+    with pytest.raises(ValueError, match=match):  # refused before anything is compiled
+        assess(solution, cells)

@@ -127,6 +127,7 @@ def test_summary_table(capsys):
     assert "pressure_drop" in out
 
 
+@pytest.mark.slow
 def test_plot_and_csv_written_and_refused_without_force(capsys, tmp_path):
     plot, table = tmp_path / "p.png", tmp_path / "p.csv"
     argv = ["pipe", *CROSS, *NEEDLE, "--pressure", "100kPa", "--plot", str(plot), "--csv", str(table)]
@@ -306,6 +307,7 @@ def test_help_and_version(capsys):
     assert capsys.readouterr().out.startswith("jaxprint ")
 
 
+@pytest.mark.slow
 def test_demo_writes_its_files_and_refuses_to_overwrite(capsys, tmp_path):
     output = tmp_path / "demo"
     assert main(["demo", "--output", str(output)]) == 0
@@ -381,6 +383,7 @@ def test_building_the_parser_imports_nothing_heavy():
     assert result.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_import_jaxprint_is_lazy_and_complete():
     code = (
         "import sys\n"

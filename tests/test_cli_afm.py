@@ -41,6 +41,7 @@ def simulated(tmp_path_factory):
     return status, folder
 
 
+@pytest.mark.slow
 def test_simulate_writes_everything(simulated, capsys):
     status, folder = simulated
     assert status == 0
@@ -62,6 +63,7 @@ def test_simulate_writes_everything(simulated, capsys):
     assert status == 2 and "jaxprint: error:" in err
 
 
+@pytest.mark.slow
 def test_round_trip_simulate_csv_fit(simulated, capsys):
     # the fit of the simulated curve recovers E and w; the master curves are the finer h = 0.15 mesh, which is
     # 3–7 % softer than this h = 0.2 one (spec §9.5 mesh table), so E comes out a few % high: within 10 %
@@ -76,6 +78,7 @@ def test_round_trip_simulate_csv_fit(simulated, capsys):
     assert status == 0 and "E " in out and "Hertz" in out
 
 
+@pytest.mark.slow
 def test_fit_reads_units_gap_and_plots(tmp_path, capsys):
     # a gap column in µm and forces in nN, from the model with E = 150 Pa, w = 0.25, R = 10 µm
     table = _afm_master.interpolant(fit_afm.master_curves())

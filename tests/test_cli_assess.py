@@ -54,6 +54,7 @@ def demo(tmp_path_factory):
     return output
 
 
+@pytest.mark.slow
 def test_demo_writes_the_cell_files(demo):
     assert {p.name for p in demo.iterdir()} == REPORT_FILES
     for name in ("cells.png", "profiles.png", "fit.png"):
@@ -74,6 +75,7 @@ def test_demo_writes_the_cell_files(demo):
     assert {"survival_sharp", "survival_gaussian", "mean_residence_time"} <= set(cells["estimates"])
 
 
+@pytest.mark.slow
 def test_demo_roscoe_profile_matches_direct_calls(demo):
     """Every radius: Ca = σ_w r/(A µ) and the state of ``steady_shear`` there (same solver, independent inputs)."""
     summary, cells = _load(demo, "summary.json"), _load(demo, "cells.json")
@@ -106,6 +108,7 @@ def test_demo_roscoe_profile_matches_direct_calls(demo):
     assert np.all(np.diff([row["von_mises_stress"] for row in every]) > 0)
 
 
+@pytest.mark.slow
 def test_demo_exit_state_closed_form(demo):
     exit_ = _load(demo, "cells.json")["roscoe"]["exit_elongation"]
     assert exit_["converged"] and exit_["branch"] == "compressive"
@@ -121,6 +124,7 @@ def test_demo_exit_state_closed_form(demo):
     )
 
 
+@pytest.mark.slow
 def test_assess_with_the_example_job_reproduces_the_demo(demo, tmp_path, capsys):
     output = tmp_path / "assess"
     # the README's form: the job file as a positional argument (`jaxprint assess JOB.toml --output DIR`)
@@ -135,6 +139,7 @@ def test_assess_with_the_example_job_reproduces_the_demo(demo, tmp_path, capsys)
     assert _load(output, "fit.json")["params"] == _load(demo, "fit.json")["params"]
 
 
+@pytest.mark.slow
 def test_assess_fits_capillary_data_given_as_options(demo, tmp_path, capsys):
     """--capillary-csv with the printing needle as the data's needle: the demo's fit and flow (the demo's
     [demo.fit] table names the same needle), to 1e-10 (the fit's tolerance; here identical programs)."""

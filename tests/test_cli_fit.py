@@ -149,6 +149,7 @@ def test_table_output(capsys):
 # =========================================================================================== --compare
 
 
+@pytest.mark.slow
 def test_compare_ranks_the_models_and_recommends_cross(capsys):
     status, out, _ = _run(capsys, DATA, *NEEDLE, *DENSITY, "--compare")
     assert status == 0

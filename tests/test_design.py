@@ -37,6 +37,7 @@ def _quadratic_optimum(limit):
     return 2.0 - shift, 1.0 - shift, 2.0 * shift
 
 
+@pytest.mark.slow
 def test_quadratic_with_a_linear_constraint_vmapped_over_the_limit():
     limits = jnp.asarray([1.5, 2.0, 2.5, 4.0])  # the last: constraint inactive (y > 0.1 in all)
     result = jax.vmap(
@@ -155,6 +156,7 @@ def _roscoe_stress_at(pressure_drop, radius):
     return mu * float(roscoe.steady_shear(np.full(2, fluid / mu)).von_mises[0])
 
 
+@pytest.mark.slow
 def test_needle_design_constraint_active_at_the_largest_needle(needle):
     r = needle
     assert bool(r.converged), r.message
@@ -169,6 +171,7 @@ def test_needle_design_constraint_active_at_the_largest_needle(needle):
     assert float(q["flow_rate"]) == pytest.approx(np.exp(-float(r.objective)), rel=1e-14)
 
 
+@pytest.mark.slow
 def test_needle_design_matches_an_independent_root_find(needle):
     """At A = A_max the optimal Δp is where σ_vM(A − R_c) = σ*: brentq on the closed-form fluid stress and
     steady_shear, independent of the optimiser, the pipe solver and autodiff."""
@@ -182,6 +185,7 @@ def test_needle_design_matches_an_independent_root_find(needle):
     )
 
 
+@pytest.mark.slow
 def test_needle_design_against_a_brute_force_grid(needle):
     fun, variables, args = design.needle_problem(INK, **NEEDLE)
     coarse = design.grid_search(fun, variables, args, points=21)
@@ -215,6 +219,7 @@ def test_needle_design_reuses_the_compiled_program_for_new_numbers(needle):
 # =========================================================================================== ink design
 
 
+@pytest.mark.slow
 def test_ink_design_minimises_cell_strain_at_the_required_flow():
     """Cross ink, α fixed, (η0, K) free, rest viscosity η(1/s) >= 5 Pa s, Q = 1 µL/s through A = 100 µm.
 
@@ -264,6 +269,7 @@ def _fd_check(fun, args, point: dict, step: float = 1e-5, reverse: bool = True):
     return jac, rev, fd
 
 
+@pytest.mark.slow
 def test_needle_problem_gradients_match_finite_differences():
     """d(−ln Q, ln σ_vM/σ*)/d(ln A, ln Δp) through pipe.solve (implicit-function derivative of the flow) and
     roscoe.steady_shear (implicit derivative of its Newton solve), at an interior design where the constraint
@@ -282,6 +288,7 @@ def test_needle_problem_gradients_match_finite_differences():
     assert jac[0, 1] == pytest.approx(jac[0, 0] - 3.0, abs=1e-8)
 
 
+@pytest.mark.slow
 def test_ink_problem_gradients_match_finite_differences():
     """d(ln D, ln η*/η_rest)/d(ln η0, ln K) at Q = 1 µL/s through the flow-rate solve and Roscoe. The rest
     viscosity entry has the closed form ∂ ln η(γ̇)/∂ ln η0 = 1 for the Cross model (η ∝ η0), so the constraint

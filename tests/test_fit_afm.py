@@ -123,6 +123,7 @@ def test_cached_table_hertz_limit_and_w_order(curves):
 # ---------------------------------------------------------------------------------------------- interpolation
 
 
+@pytest.mark.slow
 def test_interpolant_reproduces_nodes_and_is_smooth(curves, table):
     k = int(np.argmin(np.abs(curves.nu - NU)))
     for i, w in enumerate(curves.w):
@@ -159,6 +160,7 @@ def test_interpolant_reproduces_nodes_and_is_smooth(curves, table):
         np.testing.assert_allclose(got, curves.force[k, i], rtol=0.02)
 
 
+@pytest.mark.slow
 def test_interpolant_limits_and_gradients(table):
     assert float(_afm_master.master_force(table, 0.0, 0.5, NU)) == 0.0
     assert float(_afm_master.master_force(table, -0.1, 0.5, NU)) == 0.0
@@ -190,6 +192,7 @@ def _synthetic(table, E, w, *, noise, seed, deformation=None, offset=0.0):
     return deformation, clean + noise * rng.standard_normal(deformation.size)
 
 
+@pytest.mark.slow
 def test_linear_E_at_fixed_w(table):
     # spec §9.5: at fixed w, E = Σ F f / (R² Σ f²); without noise the fit is exact
     d, force = _synthetic(table, 180.0, 0.5, noise=0.0, seed=0)
@@ -225,6 +228,7 @@ def test_fit_recovers_E_and_w_within_uncertainty(table):
     assert abs(np.mean(estimates[:, 0]) / truth["E"] - 1) < 0.02  # no gross bias
 
 
+@pytest.mark.slow
 def test_fit_with_contact_offset_and_relative_residuals(table):
     # data whose contact point is 0.02 (in δ, 0.34 µm) late: the offset fit recovers it
     d, force = _synthetic(table, 150.0, 0.25, noise=0.0, seed=1, offset=0.02)
@@ -240,6 +244,7 @@ def test_fit_with_contact_offset_and_relative_residuals(table):
     np.testing.assert_allclose(rel.predict(d), force, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_hertz_fit_exact_on_hertz_data():
     d = np.linspace(0.01, 0.2, 15)
     force = np.asarray(afm.hertz_two_plate(d, 300.0, NU, R))
@@ -286,6 +291,7 @@ def test_fit_refuses_data_beyond_the_table(curves, table):
         fit_afm.AFMData(d, d, -1.0)
 
 
+@pytest.mark.slow
 def test_indentation_fit_recovers_E():
     # colloidal probe (hydrogel geometry R_p/R = 26.5/40) with master curves simulated on the 898-tet mesh;
     # synthetic data from the same simulations at w = 1 (the on-the-fly table is the fit's own), E = 580 Pa
@@ -306,6 +312,7 @@ def test_indentation_fit_recovers_E():
         fit_afm.fit_indentation(depth * 10 * radius, force, radius, probe)
 
 
+@pytest.mark.slow
 def test_fit_nu_on_a_table_with_several_nu(curves):
     # a synthetic three-ν table (the shipped one has ν = 0.48 only): f scaled by 1 + 3(ν − 0.48)(1 − δ), of the
     # size and shape of the ν effect in spec §9.5 (larger at small δ; a δ-independent factor would be

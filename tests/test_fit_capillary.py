@@ -125,6 +125,7 @@ def test_synthetic_data_match_the_pub1_table(cross_flow):
     np.testing.assert_allclose(cross_flow, table, rtol=2e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "model, truth",
     [
@@ -181,6 +182,7 @@ def test_recovers_parameters_from_several_needles():
     assert not np.allclose(result.wall_shear_rate[:5], result.wall_shear_rate[5:], rtol=0.1)
 
 
+@pytest.mark.slow
 def test_converged_flag_is_not_lost_to_a_stalled_optimiser():
     # With a non-zero residual, optimistix's LM stops only after an accepted step below its tolerances, but
     # steps that small change the loss by less than its rounding; with tolerances near machine precision it
@@ -303,6 +305,7 @@ def test_log_residuals_identify_what_absolute_residuals_do_not(cross_flow):
     assert absolute_warned >= 9, absolute_warned
 
 
+@pytest.mark.slow
 def test_power_law_region_data_give_the_identifiability_warning_and_profile_intervals():
     # K 10^4 times larger (corner rate 0.0036 1/s), η0 scaled to keep m = η0 K^−α: all wall shear rates
     # (≈ 1.5 … 5e4 1/s) lie far inside the power-law region
@@ -332,6 +335,7 @@ def test_power_law_region_data_give_the_identifiability_warning_and_profile_inte
 # ================================================================================ entrance (Bagley) correction
 
 
+@pytest.mark.slow
 def test_entrance_correction_is_recovered_from_two_lengths():
     bagley = 4.0  # extra length e·R of the entrance/exit losses, here 1.1 mm: 4 % of L1, 14 % of L2
     length = np.repeat([LENGTH, 8e-3], 5)
@@ -376,6 +380,7 @@ def _slope_error(ink, pressure):
     return out, out["slope"] - exact_slope(ink, pressure)
 
 
+@pytest.mark.slow
 def test_rabinowitsch_slope_error_is_second_order():
     # the slope b is the only approximation (3-point finite differences of ln Q against ln σ_w, one-sided at
     # the ends): halving the step on a geometric grid (h = ln 10/9 → ln 10/18) must divide the error by 4
@@ -453,6 +458,7 @@ def test_compare_prefers_cross_on_cross_data(cross_flow):
         assert "not distinguishable" in text
 
 
+@pytest.mark.slow
 def test_compare_recommends_newtonian_on_newtonian_data():
     truth = flow_rates(make_ink("newtonian", NEWTONIAN), PRESSURES)
     q = noisy(truth, 0.03, seed=0)
@@ -484,6 +490,7 @@ def test_compare_recommends_newtonian_on_newtonian_data():
 # ======================================================================================= gradient
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "model, kind, params",
     [
@@ -518,6 +525,7 @@ def test_loss_gradient_matches_central_differences(model, kind, params, cross_fl
 # ======================================================================================= predict()
 
 
+@pytest.mark.slow
 def test_predict_band_contains_the_fitted_curve(cross_flow):
     result = capillary.fit(PRESSURES, noisy(cross_flow, 0.03, seed=11), radius=RADIUS, length=LENGTH)
     pressure = np.linspace(10e3, 250e3, 13)  # also beyond the data
@@ -553,6 +561,7 @@ def test_predict_band_closed_form_for_a_newtonian_fit():
     assert weighted.stderr["eta"] == pytest.approx(weighted.params["eta"] * 0.03 / math.sqrt(n), rel=1e-8)
 
 
+@pytest.mark.slow
 def test_predict_band_narrows_with_more_data():
     # known sigma and noise-free data: the covariance is (JᵀJ)⁻¹ at the truth, so measuring every pressure
     # four times instead of once must halve the band exactly (to LM's tolerance, 1e-8)
@@ -619,6 +628,7 @@ def test_bad_input_raises_value_error_naming_the_parameter(kwargs, match):
 # ======================================================================= optimiser: MINPACK, results, refusals
 
 
+@pytest.mark.slow
 def test_fit_reaches_minpacks_optimum_in_as_few_steps():
     # The bundled data set (the benchmark's problem, docs/benchmarks.md fit_capillary): SciPy's MINPACK LM at
     # tolerances 1e-15 on the same forward model, the same residuals, the same unconstrained variables and the
@@ -676,6 +686,7 @@ def _power_law_data(pressures, seed=1):
     }
 
 
+@pytest.mark.slow
 def test_least_squares_core_results_under_jit_and_vmap():
     from jaxprint.fit import _least_squares
 
@@ -721,6 +732,7 @@ def test_least_squares_core_results_under_jit_and_vmap():
         )
 
 
+@pytest.mark.slow
 def test_model_evaluation_under_jit_and_vmap(cross_flow):
     # the residual of a capillary fit is a pure function of (parameters, data): vmapped over parameter sets
     # it equals the loop, and the fitted ink reproduces the noise-free data (zero residual)

@@ -66,6 +66,7 @@ def count_inside(result, truth, inside):
 # ===================================================================================== rotational: recovery
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "model, truth",
     [
@@ -100,6 +101,7 @@ def test_rotational_absolute_residuals_and_initial_values():
 # ===================================================================================== rotational: statistics
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("known_sigma", [False, True])
 def test_rotational_confidence_intervals_are_calibrated(known_sigma):
     relative = 0.03
@@ -115,6 +117,7 @@ def test_rotational_confidence_intervals_are_calibrated(known_sigma):
         assert abs(count - COVERAGE_SETS * COVERAGE_LEVEL) <= COVERAGE_TOLERANCE, (k, count, inside)
 
 
+@pytest.mark.slow
 def test_rotational_warns_when_the_plateau_is_missing():
     # an ink with its corner rate far below the data (1/K = 1.8e-4 1/s, K γ̇ >= 56): only the power-law end is
     # measured, η0 and K trade off, profile intervals replace the Wald ones
@@ -151,6 +154,7 @@ def test_rotational_warns_when_the_power_law_region_is_missing():
     assert plateau == pytest.approx(CROSS["eta0"], rel=0.04)
 
 
+@pytest.mark.slow
 def test_rotational_predict_band():
     eta = viscosities("cross", CROSS) * np.exp(0.03 * np.random.default_rng(4).standard_normal(13))
     result = rotational.fit(SHEAR_RATES, eta)
@@ -191,6 +195,7 @@ def test_rotational_bad_input_raises_value_error_naming_the_parameter(kwargs, ma
 # ===================================================================================== survival
 
 
+@pytest.mark.slow
 def test_survival_model_matches_the_thesis_table():
     # pipe.md §5.2, σ_crit = 150 Pa, ν = 80 Pa, n = 1 without and with renormalisation, printed to 6 decimals:
     # half a unit of the last digit
@@ -200,6 +205,7 @@ def test_survival_model_matches_the_thesis_table():
     np.testing.assert_allclose(survival.model(STRESSES, 150.0, 80.0, 1.0, True), renormalised, atol=5e-7)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n, renormalize", [(1.0, False), (0.3, True)])
 def test_survival_recovers_parameters_from_noise_free_data(n, renormalize):
     viability = np.asarray(printing.survival_gaussian_power_law(STRESSES, 150.0, 80.0, n, renormalize))
@@ -220,6 +226,7 @@ def test_survival_recovers_from_the_printed_table():
     assert max(relative_errors(result.params, SURVIVAL).values()) <= 1e-5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("known_sigma", [False, True])
 def test_survival_confidence_intervals_are_calibrated(known_sigma):
     noise = 0.02  # absolute scatter of a viability measurement
@@ -236,6 +243,7 @@ def test_survival_confidence_intervals_are_calibrated(known_sigma):
         assert abs(count - COVERAGE_SETS * COVERAGE_LEVEL) <= COVERAGE_TOLERANCE, (k, count, inside)
 
 
+@pytest.mark.slow
 def test_survival_warns_when_the_data_do_not_reach_the_critical_stress():
     stress = np.geomspace(5.0, 60.0, 9)  # σ_crit = 400 Pa, ν = 100 Pa: ω̃ > 0.9993 everywhere
     truth = np.asarray(survival.model(stress, 400.0, 100.0))
@@ -246,6 +254,7 @@ def test_survival_warns_when_the_data_do_not_reach_the_critical_stress():
     assert result.profile_intervals, result.summary()
 
 
+@pytest.mark.slow
 def test_survival_predict_band():
     truth = np.asarray(survival.model(STRESSES, 150.0, 80.0))
     viability = truth + 0.02 * np.random.default_rng(6).standard_normal(truth.shape)
@@ -281,6 +290,7 @@ def test_survival_bad_input_raises_value_error_naming_the_parameter(kwargs, matc
         survival.fit(stress, viability, **arguments)
 
 
+@pytest.mark.slow
 def test_rotational_model_evaluation_and_core_under_jit_and_vmap():
     # the residual of a rotational fit vmapped over parameter sets equals the loop and is zero at the truth
     from jaxprint.fit import _least_squares, capillary

@@ -35,6 +35,7 @@ def _finite(*arrays) -> bool:
 
 
 class TestRheology:
+    @pytest.mark.slow
     @pytest.mark.parametrize("name", INKS)
     def test_inverse_flow_curve_round_trip_and_gradients(self, name):
         """γ̇(σ) over 16 decades of stress: finite, increasing, σ(γ̇(σ)) = σ, finite dγ̇/dσ and d/dθ."""
@@ -66,6 +67,7 @@ class TestRheology:
 
 
 class TestPipe:
+    @pytest.mark.slow
     @pytest.mark.parametrize(
         ("name", "method"),
         [("power_law_n005", "exact"), ("cross_ratio_1e9", "exact"), ("cy_a2_095", "exact"), ("cross_ratio_1e9", "piecewise")],
@@ -83,6 +85,7 @@ class TestPipe:
         assert np.all(np.diff(value, axis=0) > 0)  # Q grows with |G|
         assert np.all(np.asarray(dg) < 0) and np.all(np.asarray(dr) > 0)
 
+    @pytest.mark.slow
     @pytest.mark.parametrize("method", ["exact", "piecewise"])
     def test_flow_rate_driven_from_1e_minus_25_to_1e_minus_3(self, method):
         """Flow-rate input over 22 decades (tiny Q: Newtonian plateau; huge: deep power law), η0/η∞ = 1e9: G
@@ -115,6 +118,7 @@ class TestPipe:
 
 
 class TestPrinting:
+    @pytest.mark.slow
     def test_survival_at_extreme_thresholds_and_spreads(self):
         """ω̃ in [0, 1], finite gradients, for spreads from 1e-6 to 1e6 of σ_crit and σ_max from 0 to 1e6 σ_crit,
         power-law inks from n = 0.05 to 1 (the closed-form path; the solution path is the same integrand)."""
@@ -133,6 +137,7 @@ class TestPrinting:
         assert np.all((sharp >= 0) & (sharp <= 1))
         assert np.all(sharp[np.asarray(grid[0]) <= 150.0] == 1.0)  # the damage-free plateau, exactly
 
+    @pytest.mark.slow
     @pytest.mark.parametrize("name", ["power_law_n005", "cross_ratio_1e9"])
     def test_cell_estimates_of_extreme_solutions(self, name):
         ink = INKS[name]
@@ -185,6 +190,7 @@ class TestRoscoe:
         assert list(np.asarray(state.status)[2:]) == [roscoe.STATUS_NO_STEADY_STATE] * 2
         assert _finite(state.von_mises[:2]) and np.all(np.isnan(np.asarray(state.von_mises[2:])))
 
+    @pytest.mark.slow
     def test_exit_elongation_near_its_existence_limit(self):
         """The compressive branch of pub3 eq. (18) (the nozzle exit), w = 1: steady up to σ̄/µ = 0.4962
         (roscoe.md §7, 4 digits), a status beyond; 0.2 % margins."""
@@ -220,6 +226,7 @@ class TestFits:
         assert all(np.isfinite(v) for v in values), fit.summary()
         assert 0.0 < fit.params["alpha"] < 1.0
 
+    @pytest.mark.slow
     def test_unidentifiable_capillary_parameters_are_warned_about(self):
         factor = 1e4  # the corner rate 1e4 times lower: every point in the power-law region
         truth = {"eta0": 6.8 * factor**0.78, "K": factor / 27.9, "alpha": 0.78}
@@ -235,6 +242,7 @@ class TestFits:
 class TestHyperelastic:
     """Near-incompressibility, large stretch and collapsed elements (accuracy: test_hyperelastic.py)."""
 
+    @pytest.mark.slow
     def test_near_incompressible_large_stretch_is_finite_with_finite_gradients(self):
         from jaxprint import hyperelastic, mesh
 
@@ -251,6 +259,7 @@ class TestHyperelastic:
             assert _finite(energy, forces, hvp, hyperelastic.cell_stress(y, geometry, material))
             assert float(energy) > 0
 
+    @pytest.mark.slow
     def test_collapsed_element_is_reported_not_nan(self):
         from jaxprint import hyperelastic, mesh
 
@@ -282,6 +291,7 @@ class TestLatticeBoltzmann:
     """τ → ½, extreme shear thinning in float32, and blow-ups that stop with a location (accuracy:
     test_lbm_validation.py)."""
 
+    @pytest.mark.slow
     def test_relaxation_time_near_one_half_and_extreme_thinning_stay_finite(self):
         from jaxprint import lbm
 
@@ -299,6 +309,7 @@ class TestLatticeBoltzmann:
         assert f.dtype == jnp.float32 and _finite(f)
         assert float(diag.min_relaxation_time) >= 0.51 - 1e-6  # the τ floor holds
 
+    @pytest.mark.slow
     def test_blow_up_stops_with_step_and_node(self, tmp_path):
         from jaxprint import lbm
 

@@ -90,6 +90,7 @@ def test_material_bad_input(kwargs, name):
 # --------------------------------------------------------------------------------- §9.1.1 rigid motion
 
 
+@pytest.mark.slow
 def test_identity_and_rigid_motion(coarse, jitted):
     rng = np.random.default_rng(1)
     X = coarse.points
@@ -139,6 +140,7 @@ def test_forces_match_finite_differences(coarse, deformed, jitted):
         assert float(jnp.sum(f * v)) == pytest.approx(fd, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_forces_match_finite_differences_single_tetrahedron(jitted):
     """Spec §9.1.2 literally: random F on one tetrahedron, every force component against −∂(V0 U)/∂y."""
     rng = np.random.default_rng(4)
@@ -190,6 +192,7 @@ def test_energy_scalings(coarse, deformed, jitted):
     )
 
 
+@pytest.mark.slow
 def test_vmap_over_materials(coarse, deformed, jitted):
     Y, _ = deformed
     Es = jnp.array([1.0, 2.0, 4.0])
@@ -202,6 +205,7 @@ def test_vmap_over_materials(coarse, deformed, jitted):
     )
 
 
+@pytest.mark.slow
 def test_check_grads_energy_density():
     """Second-order autodiff (what Hessian-vector products use) against finite differences."""
     from jax.test_util import check_grads
@@ -269,6 +273,7 @@ def _uniaxial_stress_state(mat, strain):
     return lam, he.cauchy_stress(mat, jnp.diag(jnp.stack([1.0 + strain, lam, lam])))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("w", [1.0, 0.5, 0.0])
 @pytest.mark.parametrize("nu", [0.3, 0.48])
 def test_linear_limit_recovers_E_and_nu(w, nu):
@@ -294,6 +299,7 @@ def test_incompressible_diagonal_stretch(w, expected):
         assert float(sigma[i, i] - sigma[j, j]) == pytest.approx(exact, abs=1e-13)
 
 
+@pytest.mark.slow
 def test_deviatoric_stress_matches_roscoe_module():
     """Independent implementation: roscoe.elastic_stresses (deviatoric σ_ii/µ of diag(α), α1α2α3 = 1)."""
     from jaxprint import roscoe
@@ -393,6 +399,7 @@ def test_cell_stress_homogeneous(coarse):
 # ------------------------------------------------------------------------------ §9.2 Taylor deformation
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "stretch", [(1.0, 1.0, 1.0), (1.2, 0.9129, 0.9129), (1.5, 1.0, 0.6667), (0.8, 1.1, 1.3)]
 )
@@ -507,6 +514,7 @@ def _hard_case(F, nu, w):
     return U, P, he.cauchy_stress(mat, F), grads
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(st.lists(st.floats(-3.0, 3.0), min_size=9, max_size=9), st.floats(0.0, 1.0), st.floats(0.0, 0.499))
 def test_any_F_gives_no_nan(entries, w, nu):
@@ -530,6 +538,7 @@ def _single_tet():
     return mesh.reference_geometry(mesh.from_arrays(X, [[0, 1, 2, 3]]))
 
 
+@pytest.mark.slow
 def test_inverted_element_single_tetrahedron():
     g = _single_tet()
     X = np.asarray(g.points)
@@ -581,6 +590,7 @@ def test_inverted_elements_on_mesh(coarse):
     assert float(ok) == pytest.approx(1.0, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_dtype_follows_the_positions():
     """The dtype policy: float32 positions and a float32 reference geometry give float32 energies and forces
     (under x64); the float32 forces agree with float64 to float32 precision (1e-3 relative to the largest force

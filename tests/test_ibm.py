@@ -17,6 +17,7 @@ def _random_positions(n, seed=0, margin=0.0):
     return jnp.asarray(rng.uniform(margin, 1.0 - margin, (n, 3)) * (np.array(SHAPE) - 1), jnp.float64)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", KERNELS)
 def test_partition_of_unity_and_first_moment(kernel):
     # exact identities of all three kernels (Peskin 2002 §6): Σ φ(r − j) = 1, Σ (r − j) φ(r − j) = 0
@@ -38,6 +39,7 @@ def test_peskin4_second_moment_condition():
     np.testing.assert_allclose((phi**2).sum(axis=1), 3.0 / 8.0, atol=1e-14)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", KERNELS)
 def test_stencil_weights_sum_to_one(kernel):
     index, weight = ibm.stencil(_random_positions(50), SHAPE, kernel)
@@ -46,6 +48,7 @@ def test_stencil_weights_sum_to_one(kernel):
     assert int(index.min()) >= 0 and int(index.max()) < np.prod(SHAPE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", KERNELS)
 def test_linear_field_interpolated_exactly(kernel):
     # u = a + B x is reproduced exactly away from the periodic seam (first-moment property)
@@ -104,6 +107,7 @@ def test_tracer_follows_couette_flow():
     np.testing.assert_allclose(end, expected, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", KERNELS)
 def test_gradients_are_finite_and_match_finite_differences(kernel):
     field = jnp.asarray(np.random.default_rng(6).normal(size=(3, *SHAPE)))
@@ -129,6 +133,7 @@ def test_bad_kernel_and_field():
         ibm.interpolate(jnp.zeros((3, 4, 4)), jnp.zeros((1, 3)))
 
 
+@pytest.mark.slow
 def test_solid_weight():
     solid = np.zeros((10, 10, 10), bool)
     solid[:, 0, :] = True  # a wall layer at y = 0 (half-way wall at y = 0.5)

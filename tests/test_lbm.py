@@ -168,6 +168,7 @@ def _collision_cases(lat):
     return f, force, {k: np.asarray(v) for k, v in cases(f, force, tau).items()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lat", LATTICES, ids=lambda lat: lat.name)
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("forced", [False, True])
@@ -190,6 +191,7 @@ def test_mrt_correction_classes_partition_the_even_rows(lat):
         assert np.array_equal(lat.moment_matrix[list(rows), i], np.asarray(table[which[i]]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lat", LATTICES, ids=lambda lat: lat.name)
 def test_collision_operator_hierarchy(lat):
     _, _, out = _collision_cases(lat)
@@ -213,6 +215,7 @@ def test_collision_conserves_mass_and_adds_the_force(lat, kind):
     np.testing.assert_allclose(np.einsum("ia,i...->a...", c, unforced - np.asarray(f)), 0.0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_uniform_force_accelerates_a_periodic_box_exactly():
     """Momentum after n steps is ρ0 V n F and the Guo velocity of a uniform fluid is (n + ½)F/ρ (exact; the
     collision-level identity behind it is tested for every operator above)."""
@@ -284,6 +287,7 @@ def _brent_shear_rate(ink, p, rho, tau_max):
     return scipy.optimize.brentq(g, lo, hi, xtol=1e-300, rtol=1e-15, maxiter=500)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(INKS))
 def test_implicit_shear_rate_matches_a_bracketing_root(name):
     ink = INKS[name]
@@ -359,6 +363,7 @@ def _sweep(name, solver, dtype, iterations):
     return tuple(np.asarray(x, dtype=float) for x in out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(_SWEEP_INKS))
 def test_closed_form_relaxation_time_equals_the_bracketed_solver(name):
     # Cross / Carreau–Yasuda use Newton from the upper end of the bracket with the derivative in closed form
@@ -382,6 +387,7 @@ def test_closed_form_relaxation_time_equals_the_bracketed_solver(name):
     assert np.all(error <= np.maximum(error_bracketed, 5e-7)), (error, error_bracketed)
 
 
+@pytest.mark.slow
 def test_relaxation_time_floor_is_the_exact_clipped_solution():
     ink = R.Cross(eta0=0.2, K=1e4, alpha=0.99)
     p = jnp.asarray([1e-8, 1e-3, 1e-1])
@@ -415,6 +421,7 @@ def _closed_box_geometry():
     return lbm.Geometry(labels)
 
 
+@pytest.mark.slow
 def test_walls_and_free_slip_conserve_mass_exactly():
     geo = _closed_box_geometry()
     cfg = lbm.LBMConfig(geo, collision="bgk", dtype="float64")
@@ -429,6 +436,7 @@ def test_walls_and_free_slip_conserve_mass_exactly():
     assert m1 == pytest.approx(m0, rel=1e-13)
 
 
+@pytest.mark.slow
 def test_free_slip_pipe_conserves_axial_momentum():
     geo = lbm.pipe(4.5, length=3, wall=lbm.FREE_SLIP)
     cfg = lbm.LBMConfig(geo, collision="trt", dtype="float64")
@@ -456,6 +464,7 @@ def test_moving_wall_bounce_back_sets_the_wall_velocity():
     np.testing.assert_allclose(np.asarray(u[0, 0, 1:7]), 0.01 * y / 3.0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_velocity_inlet_and_pressure_outlet_fix_flux_and_density():
     geo = lbm.contraction(6, 4, 4, 6, axis=0)
     cfg = lbm.LBMConfig(geo, collision="trt", dtype="float64")
@@ -489,6 +498,7 @@ def test_velocity_inlet_and_pressure_outlet_fix_flux_and_density():
 # ============================================================================================ API
 
 
+@pytest.mark.slow
 def test_structural_errors_raise_before_tracing():
     cfg = lbm.LBMConfig(lbm.duct(4), body_force=True)
     f = lbm.initial_state(cfg)
@@ -564,6 +574,7 @@ def _central_difference(fun, x, h):
     return (fun(x + h) - fun(x - h)) / (2 * h)
 
 
+@pytest.mark.slow
 def test_step_jit_vmap_grad():
     cfg = lbm.LBMConfig(
         lbm.channel(3, length=2, dim=2), lattice="D2Q9", collision="trt", body_force=True, dtype="float64"
@@ -593,6 +604,7 @@ def test_step_jit_vmap_grad():
     assert float(g_force[0]) == pytest.approx(float(fd_fx), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_gradient_through_the_generalized_newtonian_step():
     cfg = lbm.LBMConfig(
         lbm.channel(4, length=1, dim=2), lattice="D2Q9", newtonian=False, body_force=True, dtype="float64"
@@ -635,6 +647,7 @@ def test_diagnostics_report_clipping():
     assert info.min_relaxation_time.dtype == jnp.float32
 
 
+@pytest.mark.slow
 def test_diagnostics_result_under_jit_and_vmap():
     """StepDiagnostics.result: successful for a quiet run, RESULTS.unstable once the speed reaches c_s or
     turns NaN (a driven periodic box accelerates by exactly F/ρ per step: 0.05 per step passes c_s ≈ 0.577
@@ -691,6 +704,7 @@ def test_units_round_trip_and_viscosity_mapping():
         lbm.LatticeUnits(1e-6, 1e-6, stokes_scale=0.5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "ink",
     [

@@ -64,6 +64,7 @@ def gradient(setup):
     return value, f, info, g
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences(setup, gradient):
     config, f0 = setup
     value, _, info, g = gradient
@@ -84,6 +85,7 @@ def test_gradient_matches_central_differences(setup, gradient):
         assert abs(fd * X0[k]) > 1e-3 * abs(float(value)), (name, fd)
 
 
+@pytest.mark.slow
 def test_forward_equals_lbm_run(setup, gradient):
     config, f0 = setup
     _, f, info, _ = gradient
@@ -107,6 +109,7 @@ def _temp_bytes(config, f0, runner, num_steps):
     return stats.temp_size_in_bytes
 
 
+@pytest.mark.slow
 def test_memory_is_bounded_by_checkpointing():
     config = lbm.LBMConfig(
         GEOMETRY, lattice="D2Q9", collision="bgk", body_force=True, dtype="float64", diagnostics=False

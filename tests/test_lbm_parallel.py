@@ -88,6 +88,7 @@ def sharded():
     return json.loads(line[len("RESULT ") :])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("case", "shards"), [("halo", 4), ("box_halo", 4), ("box_gspmd", 2)])
 def test_sharded_run_equals_single_device(sharded, case, shards):
     assert sharded["devices"] == 4
@@ -101,6 +102,7 @@ def test_sharded_run_equals_single_device(sharded, case, shards):
     assert sharded["max_speed"] > 0.02  # the nozzle flow is not trivial (inlet at 0.03)
 
 
+@pytest.mark.slow
 def test_halo_method_is_bitwise(sharded):
     # stronger than the tolerance above: the halo method runs exactly the single-device program on each slab
     # (the GSPMD partitioner re-fuses the whole step and may differ in the last bit at some nodes)

@@ -213,6 +213,7 @@ def test_strongly_thinning_carreau_yasuda_pipe_flow_matches_the_exact_solution()
 # ============================================================================================ nozzle exit
 
 
+@pytest.mark.slow
 def test_free_strand_after_the_nozzle_reaches_plug_flow():
     radius, nozzle, strand = 5.0, 16, 32
     geo = lbm.nozzle_exit(radius, nozzle, strand)
@@ -241,6 +242,7 @@ def test_free_strand_after_the_nozzle_reaches_plug_flow():
 # ============================================================================================ stability
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("collision", "tau"), [("mrt", 0.5001), ("trt", 0.505)])
 def test_relaxation_time_close_to_one_half_stays_finite(collision, tau):
     """Poiseuille flow at u_max = 0.03 (Ma 0.05) with ν = c_s²(τ − ½) down to 3e-5, i.e. lattice Reynolds
@@ -269,6 +271,7 @@ def test_relaxation_time_close_to_one_half_stays_finite(collision, tau):
     assert float(jnp.max(jnp.abs(u[2] - u0[2]))) < 0.05 * u_max
 
 
+@pytest.mark.slow
 def test_viscosity_contrast_of_ten_thousand_stays_finite():
     """A Cross ink (α = 1, η∞/η0 = 3e-5) whose wall reaches the η∞ plateau: τ ≈ 8.9 next to the axis and
     τ ≈ 0.5006 next to the wall, a viscosity contrast above 10⁴ between the nodes (floor lowered to 0.5002,

@@ -20,6 +20,7 @@ def test_there_are_notebooks():
     assert {"capillary_rheometry", "roscoe_nozzle", "design_study"} <= names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_in_fast_mode(path, tmp_path, monkeypatch):
     text = path.read_text(encoding="utf-8")

@@ -46,6 +46,7 @@ def _solve_reference(case, **options):
 # ============================================================================ exact method vs the mpmath oracle
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(REFERENCE))
 def test_exact_against_mpmath_reference(name):
     case = REFERENCE[name]
@@ -308,6 +309,7 @@ def test_capillary_table_piecewise():
         assert abs(float(sol.flow_rate) / float(exact.flow_rate) - 1) < 1e-3
 
 
+@pytest.mark.slow
 def test_piecewise_second_order_convergence():
     """pipe.md §6: the piecewise error is ∝ P^-2 (slope −2 ± 0.2 in log–log)."""
     for ink, radius, g in (
@@ -332,6 +334,7 @@ def test_piecewise_second_order_convergence():
         assert -2.2 < slope < -1.8, slope
 
 
+@pytest.mark.slow
 def test_piecewise_profiles_consistent():
     """Profiles of the piecewise solution: u(0) = u_max, u(A) = 0, −du/dr = γ̇ (central differences),
     Q(A) = Q, η = σ/γ̇."""
@@ -347,6 +350,7 @@ def test_piecewise_profiles_consistent():
     np.testing.assert_allclose(sol.viscosity(r) * sol.shear_rate(r), sol.shear_stress(r), rtol=1e-13)
 
 
+@pytest.mark.slow
 def test_exact_profiles_consistent():
     ink = R.CarreauYasuda(eta0=5807.0, eta_inf=0.0, K=5.33, a1=1.35, a2=0.87)
     sol = pipe.solve(ink, 1e-4, pressure_gradient=-7e7)
@@ -378,6 +382,7 @@ CROSS = R.Cross(eta0=6.8, K=1 / 27.9, alpha=0.78, eta_inf=1e-3)
 CY = R.CarreauYasuda(eta0=5807.0, eta_inf=1e-3, K=5.33, a1=1.35, a2=0.87)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["exact", "piecewise"])
 @pytest.mark.parametrize("ink", [CROSS, CY], ids=["cross", "cy"])
 def test_gradients_pressure_driven(method, ink):
@@ -398,6 +403,7 @@ def test_gradients_pressure_driven(method, ink):
     check_grads(g, (log_params, jnp.log(2e-4), jnp.log(3e6)), order=1, modes=("fwd", "rev"), eps=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["exact", "piecewise"])
 def test_gradients_flow_rate_driven(method):
     ink = CROSS
@@ -411,6 +417,7 @@ def test_gradients_flow_rate_driven(method):
     check_grads(g, (log_params, jnp.log(2e-4), jnp.log(1e-9)), order=1, modes=("fwd", "rev"), eps=1e-6)
 
 
+@pytest.mark.slow
 def test_jit_and_vmap_match_python():
     ink = CY
     gs = -jnp.logspace(5, 8, 7)
@@ -431,6 +438,7 @@ def test_jit_and_vmap_match_python():
 # ============================================================================ hard cases
 
 
+@pytest.mark.slow
 def test_hard_cases_finite_and_monotone():
     """Extreme shear thinning, η0/η∞ = 1e9, G over 13 decades, radii 1 µm…10 mm: finite values and gradients,
     Q(G) strictly increasing."""

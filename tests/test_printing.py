@@ -282,6 +282,7 @@ def generic_vs_closed():
 GENERIC_TOLERANCE = {"a": 1e-12, "b": 1e-12, "c": 1e-12, "d": 2e-9}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(GENERIC_TOLERANCE))
 def test_generic_matches_power_law(generic_vs_closed, case):
     tol = GENERIC_TOLERANCE[case]
@@ -294,6 +295,7 @@ def test_generic_matches_power_law(generic_vs_closed, case):
         np.testing.assert_allclose(generic, closed, rtol=tol, err_msg=quantity)
 
 
+@pytest.mark.slow
 def test_survival_sharp_vs_mpmath_reference(pub3_solutions, reference_cases):
     # ω(σ_crit = σ_w r/A) = Q(r)/Q from the mpmath reference (independent of jaxprint, 25 digits) for the six
     # pub3 Cross solutions, vmapped over solutions (one compilation); the exact solver is ~1e-13 accurate:
@@ -575,6 +577,7 @@ def _assert_gradients(actual, expected, rtol=1e-6):
     assert np.all(np.abs(actual - expected) <= rtol * np.abs(expected) + 1e-9 * scale), (actual, expected)
 
 
+@pytest.mark.slow
 def test_grad_wrt_ink_parameters():
     # jax.grad through pipe.solve vs central differences in the Cross parameters (η0, K, α): the sharp
     # survival of a pressure-driven solve (the flux fraction Q(r)/Q, which is also what the Gaussian survival
@@ -619,6 +622,7 @@ def test_grad_closed_forms():
         assert np.all(np.isfinite(np.asarray(jacobian(jnp.asarray(q)))))
 
 
+@pytest.mark.slow
 def test_jit_and_vmap_over_stresses(pub3_solutions):
     # closed forms: vmap and broadcasting are the same arithmetic (rtol 1e-14)
     critical = jnp.linspace(0.0, 3000.0, 7)

@@ -72,6 +72,7 @@ def ink_case(request):
     return request.param, make, params, batch(params)
 
 
+@pytest.mark.slow
 def test_pipe_batch_marks_only_the_bad_ink(ink_case):
     name, make, params, solution = ink_case
     assert _codes(solution.result) == [SUCCESSFUL, INVALID, SUCCESSFUL], name
@@ -83,6 +84,7 @@ def test_pipe_batch_marks_only_the_bad_ink(ink_case):
         np.testing.assert_allclose(float(solution.u_max[i]), float(concrete.u_max), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_pipe_throw_under_jit_raises_for_a_traced_bad_parameter(ink_case):
     name, make, params, _ = ink_case
     flow = jax.jit(lambda p: pipe.solve(make(p), RADIUS, pressure_gradient=GRADIENT, throw=True).flow_rate)
@@ -144,6 +146,7 @@ def shear_batch():
     return batch(jnp.asarray(SHEAR_ROWS))
 
 
+@pytest.mark.slow
 def test_steady_shear_batch(shear_batch):
     state = shear_batch
     assert _codes(state.result) == [SUCCESSFUL, INVALID, INVALID, SUCCESSFUL, INVALID]
@@ -160,12 +163,14 @@ def test_steady_shear_batch(shear_batch):
     )
 
 
+@pytest.mark.slow
 def test_steady_shear_throw_under_jit():
     deformation = jax.jit(lambda ca: roscoe.steady_shear(ca, 1.0, 1.0).taylor_deformation)
     with pytest.raises(Exception, match="outside its valid range"):
         jax.block_until_ready(deformation(-0.1))
 
 
+@pytest.mark.slow
 def test_steady_shear_curve_traced_inputs():
     family = roscoe.shape_family(1.0, 5.0)
 
@@ -186,6 +191,7 @@ def test_steady_shear_curve_traced_inputs():
 ELONGATION_ROWS = np.array([[0.1, 1.0], [-0.1, 1.0], [0.1, 1.5], [0.6, 1.0], [0.3, 0.5]])
 
 
+@pytest.mark.slow
 def test_steady_elongation_batch_and_throw():
     @jax.jit
     @jax.vmap
@@ -217,6 +223,7 @@ def test_helpers_take_arrays():
     assert message(RESULTS.successful) == "successful"
 
 
+@pytest.mark.slow
 def test_float32_failures_blame_the_precision():
     """In float32 (x64 off, a fresh process) a Roscoe state that float64 finds (Ca = 0.1, w = 0) fails; the
     message must name float32 precision, not a fold of the branch."""

@@ -68,6 +68,7 @@ def test_high_shear_power_law_limit():
     assert float(ink.viscosity(rate)) == pytest.approx(m * rate ** (n - 1), rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(INKS))
 def test_inverse_flow_curve_round_trip(name):
     ink = INKS[name]
@@ -99,6 +100,7 @@ def test_inverse_against_brentq():
         assert float(ink.shear_rate_at_stress(tau)) == pytest.approx(np.exp(ref), rel=1e-13)
 
 
+@pytest.mark.slow
 def test_stress_limited_closed_forms():
     """Cross α = 1 and CY a2 = 1 (η∞ = 0) saturate at η0/K; γ̇ = τ/(η0 − Kτ) (pub1 (S-79))."""
     tau = np.array([1.0, 50.0, 97.5, 99.99])
@@ -111,6 +113,7 @@ def test_stress_limited_closed_forms():
         INKS["cy_simplified"].shear_rate_at_stress(100.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name", ["cross3", "cy_chitosan", "cy_tutorial", "cross_ratio_1e9", "tabulated", "cy_n005"]
 )
@@ -126,6 +129,7 @@ def test_inverse_gradients(name):
     check_grads(f, (ink, tau), order=1, modes=("fwd", "rev"), eps=1e-6)
 
 
+@pytest.mark.slow
 def test_vmap_over_parameters():
     eta0 = jnp.array([1.0, 10.0, 100.0])
 
@@ -140,6 +144,7 @@ def test_vmap_over_parameters():
 # ---------------------------------------------------------------------------------------------- Tabulated
 
 
+@pytest.mark.slow
 def test_tabulated_power_law_data_is_exact():
     """Monotone cubic interpolation reproduces data that lie on a power law (a straight line in log-log)."""
     rate = np.logspace(-2, 4, 7)
@@ -151,6 +156,7 @@ def test_tabulated_power_law_data_is_exact():
     assert float(ink.viscosity(1e7)) == pytest.approx(2.0 * 1e4 ** (0.3 - 1), rel=1e-13)
 
 
+@pytest.mark.slow
 def test_tabulated_converges_to_model():
     """Sampled Cross data: PCHIP interpolation error falls with sampling density (at least 3rd order)."""
     ink_true = R.Cross(eta0=10.0, K=0.05, alpha=0.6)
@@ -166,6 +172,7 @@ def test_tabulated_converges_to_model():
     assert errors[0] / errors[1] > 6 and errors[1] / errors[2] > 6  # order >= ~2.6 (PCHIP is O(h^3)–O(h^4))
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(
     st.lists(st.floats(min_value=-0.95, max_value=0.0), min_size=2, max_size=8),

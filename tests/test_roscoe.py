@@ -370,6 +370,7 @@ def test_integrals_sphere_table_and_identities():
     np.testing.assert_allclose([gp[3, 0], gpp[3, 1]], [expected_gp1, expected_gpp2], rtol=5e-15)
 
 
+@pytest.mark.slow
 def test_integrals_are_exact_at_equal_axes_where_divided_differences_fail():
     eps = np.array([0.0, 1e-12, 1e-9, 1e-6])
     stretches = jnp.stack([jnp.full(4, 2.0), 0.5**0.5 * (1 + eps), 0.5**0.5 / (1 + eps)], axis=1)
@@ -490,6 +491,7 @@ def test_closed_forms_under_jit_vmap_and_grad():
 # ---------------------------------------------------------------------------------------------- shear: tables
 
 
+@pytest.mark.slow
 def test_full_reference_table(batch):
     states, _ = batch
     s = states["table"]
@@ -557,6 +559,7 @@ def test_small_capillary_limits(batch):
     np.testing.assert_allclose(z.von_mises_per_fluid_stress, roscoe.SPHERE_STRESS_RATIO, rtol=1e-15)
 
 
+@pytest.mark.slow
 def test_rest_state_slope(batch, derivatives):
     _, _, tangents = derivatives
     _, (_, slices) = batch
@@ -582,6 +585,7 @@ def test_high_capillary_stress_ratios(batch):
     assert s.inclination[1] < 1e-3
 
 
+@pytest.mark.slow
 def test_mooney_rivlin_turn_near_w_07(batch):
     states, _ = batch
     d = states["order"].taylor_deformation  # Ca = 1; w = 0.85, 1, 0.6
@@ -605,6 +609,7 @@ def test_mooney_rivlin_turn_near_w_07(batch):
     assert 0.65 <= float(ws[np.argmax(vm)]) <= 0.75
 
 
+@pytest.mark.slow
 def test_shape_root_unique_with_corrected_sign():
     """(A.105) in α2 for fixed α1: one root with the corrected N2; the printed sign gives several."""
 
@@ -636,6 +641,7 @@ def test_shape_root_unique_with_corrected_sign():
 # ---------------------------------------------------------------------------------------------- shear: sweep, grads
 
 
+@pytest.mark.slow
 def test_stability_sweep(batch):
     states, _ = batch
     s = states["sweep"]
@@ -670,6 +676,7 @@ def derivatives(batch):
     return x, outputs, np.asarray(tangents)
 
 
+@pytest.mark.slow
 def test_gradients_against_finite_differences(batch, derivatives):
     x, outputs, tangents = derivatives
     _, slices = batch[1]
@@ -698,6 +705,7 @@ def test_gradients_finite_over_the_sweep(batch, derivatives):
     np.testing.assert_array_equal(sweep[:, ~ok], 0.0)  # no steady state: zero (not NaN) tangents
 
 
+@pytest.mark.slow
 def test_reverse_mode_matches_forward_mode(batch, derivatives):
     """jax.grad through the implicit-function rule (linearised and transposed) equals the forward tangents."""
     _, _, tangents = derivatives
@@ -716,6 +724,7 @@ def test_reverse_mode_matches_forward_mode(batch, derivatives):
 # ---------------------------------------------------------------------------------------------- family, limit
 
 
+@pytest.mark.slow
 def test_shape_family_curve_matches_pointwise(batch):
     states, _ = batch
     table = states["table"]
@@ -742,6 +751,7 @@ def test_shape_family_curve_matches_pointwise(batch):
     assert np.isinf(float(roscoe.capillary_number_limit(1.0, 5.0)))
 
 
+@pytest.mark.slow
 def test_pointwise_agrees_with_curve_for_a_viscous_interior():
     """Issue 13: at φ = 1e3, steady_shear reported "no steady state" for Ca >= 0.1 where steady_shear_curve
     converges. The continuation started from the linear theory at Ca = 0.2, where for φ >> 1 it is far off
@@ -759,6 +769,7 @@ def test_pointwise_agrees_with_curve_for_a_viscous_interior():
 # ---------------------------------------------------------------------------------------------- elongation
 
 
+@pytest.mark.slow
 def test_elongation_tensile_values_and_limits():
     state = roscoe.steady_elongation(jnp.array([0.1, 0.3, 0.5, 1e-6, 0.58]), branch="tensile", throw=False)
     a1 = np.asarray(state.stretches[:, 0])
@@ -785,6 +796,7 @@ def test_elongation_tensile_values_and_limits():
         roscoe.steady_elongation(jnp.array([0.1, 0.3, 0.5, 1e-6, 0.58]), branch="tensile")
 
 
+@pytest.mark.slow
 def test_elongation_gradients():
     def f(x):
         state = roscoe.steady_elongation(x[0], x[1], branch="tensile")
@@ -811,6 +823,7 @@ def pub3_solutions():
     }
 
 
+@pytest.mark.slow
 def test_nozzle_profile_matches_pub3_table(pub3_solutions):
     # roscoe.md §9 (4-5 significant digits): α, r, σ_f, γ̇, η, D, α1, α2, θ, σ_vM, ν
     rows = [
@@ -910,6 +923,7 @@ def test_cli_capillary_table_and_json(capsys):
     assert rows[1]["status"] == 1 and rows[1]["von_mises"] is None  # no steady state: null, not NaN
 
 
+@pytest.mark.slow
 def test_cli_stress_and_printing_modes(capsys, tmp_path):
     assert (
         _cli("roscoe", "--fluid-stress", "480Pa,0.96kPa", "--mu", "1kPa", "--shear-rate", "96/s", "--json")

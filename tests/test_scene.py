@@ -37,6 +37,7 @@ def hlo():
     return {name: sc.compile_scene(s).lowered_text(1) for name, s in scenes.items()}
 
 
+@pytest.mark.slow
 def test_no_cells_means_no_immersed_boundary(hlo):
     # spreading is a scatter-add and interpolation a gather: neither exists without cells
     assert _ops(hlo["plain"], "scatter") == 0
@@ -44,6 +45,7 @@ def test_no_cells_means_no_immersed_boundary(hlo):
     assert _ops(hlo["cells"], "gather") > _ops(hlo["plain"], "gather")
 
 
+@pytest.mark.slow
 def test_newtonian_means_no_viscosity_update(hlo):
     # the Cross viscosity needs powers (exp/log) in the shear-rate solve; a Newtonian step has none
     transcendental = sum(_ops(hlo["plain"], op) for op in ("power", "exponential", "log"))
@@ -57,6 +59,7 @@ def test_body_force_only_when_asked(hlo):
     assert len(hlo["plain"]) < len(hlo["cells"])
 
 
+@pytest.mark.slow
 def test_coupled_step_conserves_momentum_and_relaxes_a_stretched_cell():
     # periodic box, fluid at rest, one cell stretched by diag(1.2, 1/√1.2, 1/√1.2): internal elastic forces sum to
     # zero, so the total fluid momentum stays zero (to float64 round-off); the cell relaxes towards the sphere
@@ -83,6 +86,7 @@ def test_coupled_step_conserves_momentum_and_relaxes_a_stretched_cell():
     assert np.all(np.isfinite(np.asarray(state.positions)))
 
 
+@pytest.mark.slow
 def test_passive_tracer_follows_lattice_couette_flow():
     # an (inertia-free) tracer advected with the interpolated LB velocity of the plane Couette scene moves at
     # u_x = γ̇ (y − y_c) exactly: LB Couette flow is exact for BGK with bounce-back walls (linear profile)
@@ -126,6 +130,7 @@ def test_couette_cell_against_roscoe():
     assert abs(float(obs["volume_ratio"][0]) - 1) < 0.01
 
 
+@pytest.mark.slow
 def test_run_scene_outputs_checkpoint_and_resume(tmp_path):
     s = sc.Scene(**TINY_COUETTE, cells=(TINY_CELL,), steps=40, output_interval=10, checkpoint_interval=20)
     compiled = sc.compile_scene(s)
@@ -157,6 +162,7 @@ def test_cell_reaching_a_wall_stops_with_a_clear_message():
         sc.compile_scene(s)
 
 
+@pytest.mark.slow
 def test_blow_up_names_step_and_location(tmp_path):
     # an absurdly stiff cell (µ = 5 in lattice units) makes the explicit coupling unstable: the run must stop
     # with the step and a lattice node / vertex, not return NaNs
@@ -195,6 +201,7 @@ def test_bad_scenes():
         sc.compile_scene(sc.Scene(**TINY_COUETTE, cells=cells))
 
 
+@pytest.mark.slow
 def test_example_scenes_load_and_compile():
     from pathlib import Path
 
@@ -214,6 +221,7 @@ def test_example_scenes_load_and_compile():
         assert compiled.config.force_field
 
 
+@pytest.mark.slow
 def test_trt_magic_reaches_the_lattice():
     """TRT with Λ = (τ − ½)² has τ⁻ = τ⁺, i.e. it is BGK: the coupled run equals the BGK run to float32
     round-off (1e-6 of the wall speed after 30 steps); another Λ changes the flow (by far more than that)."""
