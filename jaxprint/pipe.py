@@ -44,6 +44,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from ._numerics import (
     check_value,
@@ -185,23 +186,23 @@ class PipeSolution(eqx.Module):
     def _profile(self, kind, r):
         return _profile_compiled(self, kind, self._check_radii(r))
 
-    def shear_stress(self, r):
+    def shear_stress(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
         """σ(r) = −G r/2 [Pa] (pub1 eq. (2)) at radii r [m]."""
         return self._beta * self._check_radii(r)
 
-    def shear_rate(self, r):
+    def shear_rate(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
         """γ̇(r) [1/s] at radii r [m] (pub1 eq. (5) for the piecewise method; γ̇ = g(σ(r)) for the exact)."""
         return self._profile("shear_rate", r)
 
-    def viscosity(self, r):
+    def viscosity(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
         """η(r) [Pa s] at radii r [m] (η = σ/γ̇; the zero-shear value at r = 0)."""
         return self._profile("viscosity", r)
 
-    def velocity(self, r):
+    def velocity(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
         """u(r) [m/s] at radii r [m] (pub1 eq. (6)/(S-58); u(r) = ∫_r^A γ̇ dr′)."""
         return self._profile("velocity", r)
 
-    def partial_flow_rate(self, r):
+    def partial_flow_rate(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
         """Q(r) = 2π ∫_0^r u r′ dr′ [m³/s], the flow through the disc of radius r (thesis (3.21))."""
         return self._profile("partial_flow_rate", r)
 
@@ -597,12 +598,12 @@ def _check_inputs(
 
 def solve(
     ink: AbstractInk,
-    radius,
+    radius: Float[ArrayLike, "*batch"],
     *,
-    pressure_gradient=None,
-    pressure_drop=None,
-    length=None,
-    flow_rate=None,
+    pressure_gradient: Float[ArrayLike, "*batch"] | None = None,
+    pressure_drop: Float[ArrayLike, "*batch"] | None = None,
+    length: Float[ArrayLike, "*batch"] | None = None,
+    flow_rate: Float[ArrayLike, "*batch"] | None = None,
     method: Method = "exact",
     intervals: int = 100,
     shear_rate_range: tuple[float, float] = (1e-6, 1e6),

@@ -15,6 +15,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Float
 
 from .._numerics import check_value, is_concrete, warn_if_float32
 from ..results import RESULTS, fail_if, invalid_if, raise_if_failed
@@ -317,9 +318,9 @@ def _raise_no_steady_state(name, state: ShearState):
 
 
 def steady_shear(
-    capillary_number,
-    w=1.0,
-    viscosity_ratio=1.0,
+    capillary_number: Float[ArrayLike, "*batch"],
+    w: Float[ArrayLike, "*batch"] = 1.0,
+    viscosity_ratio: Float[ArrayLike, "*batch"] = 1.0,
     *,
     tolerance: float = 1e-10,
     max_iterations: int = 50,
