@@ -21,7 +21,6 @@ refused if it is not empty, unless ``--force``. Registered by :func:`jaxprint.cl
 from __future__ import annotations
 
 import argparse
-import tomllib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -165,14 +164,10 @@ def read_job(path) -> tuple[dict, dict, dict]:
     ``tables``: the ``fit``, ``cells``, ``reference`` and ``compare`` tables (``[demo.fit]`` etc. fill in for
     missing ones); ``meta``: ``title`` and ``description``. Raises ValueError for unknown tables and keys.
     """
-    from .common import CONFIG_KEYS, Entry
+    from .common import CONFIG_KEYS, Entry, load_toml
 
     path = Path(path)
-    with path.open("rb") as handle:
-        try:
-            data = tomllib.load(handle)
-        except tomllib.TOMLDecodeError as error:
-            raise ValueError(f"{path}: not valid TOML: {error}") from None
+    data = load_toml(path)
     entries, tables, meta = {}, {}, {}
     for table, content in data.items():
         if table in ("title", "description"):

@@ -21,6 +21,7 @@ __all__ = [
     "DRIVES",
     "CONFIG_KEYS",
     "EXAMPLE_JOB",
+    "load_toml",
     "UsageError",
     "Parser",
     "add_ink_parameter_options",
@@ -175,14 +176,20 @@ class Entry:
 _CONFIG_EXTRAS = ("title", "description", "demo")  # read by `jaxprint demo`, ignored by `jaxprint pipe`
 
 
-def read_config(path) -> tuple[dict[str, Entry], dict]:
-    """Entries of a TOML job file (keys as in CONFIG_KEYS) and its [demo] table."""
+def load_toml(path) -> dict:
+    """The tables of the TOML file ``path``; ValueError naming the file for invalid TOML."""
     path = Path(path)
     with path.open("rb") as handle:
         try:
-            data = tomllib.load(handle)
+            return tomllib.load(handle)
         except tomllib.TOMLDecodeError as error:
             raise ValueError(f"{path}: not valid TOML: {error}") from None
+
+
+def read_config(path) -> tuple[dict[str, Entry], dict]:
+    """Entries of a TOML job file (keys as in CONFIG_KEYS) and its [demo] table."""
+    path = Path(path)
+    data = load_toml(path)
     entries: dict[str, Entry] = {}
     for table, content in data.items():
         if table in _CONFIG_EXTRAS:
