@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import erfc
+from jaxtyping import Array, ArrayLike, Float
 
 from ._numerics import check_value, gauss_legendre, is_concrete, safe_pow
 from .pipe import PipeSolution
@@ -105,7 +106,9 @@ def _safe_divide(numerator, denominator, where_zero):
 # ================================================================================== residence time (3.20)
 
 
-def residence_time(solution: PipeSolution, r, length) -> jax.Array:
+def residence_time(
+    solution: PipeSolution, r: Float[ArrayLike, "*radii"], length: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*radii"]:
     """Residence time τ(r) = L/u(r) [s] of a fluid element at radius r [m] in a needle of length L [m].
 
     Thesis (3.20). Diverges at the wall: ``inf`` at r = A (set explicitly, since the piecewise velocity there
@@ -118,7 +121,7 @@ def residence_time(solution: PipeSolution, r, length) -> jax.Array:
     return _safe_divide(_as_float(length), u, jnp.inf)
 
 
-def mean_residence_time(solution: PipeSolution, length) -> jax.Array:
+def mean_residence_time(solution: PipeSolution, length: Float[ArrayLike, "*batch"]) -> Float[Array, "*batch"]:
     """Flow-weighted mean residence time ∫ τ u dA / ∫ u dA = L/ū [s] (thesis (3.20), ``pipe.md`` §5.1).
 
     This is the mean time the extruded material (and a uniformly distributed cell) spends in the needle.
@@ -128,7 +131,9 @@ def mean_residence_time(solution: PipeSolution, length) -> jax.Array:
     return _as_float(length) / solution.u_avg
 
 
-def minimum_residence_time(solution: PipeSolution, length) -> jax.Array:
+def minimum_residence_time(
+    solution: PipeSolution, length: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*batch"]:
     """Shortest residence time L/u_max [s], on the axis (thesis (3.20) at r = 0)."""
     _check_solution("minimum_residence_time", solution)
     check_value(f"{_OWNER}.minimum_residence_time", "length", length, low=0.0, low_open=True, unit="m")
@@ -164,7 +169,9 @@ def _relative_critical_radius(max_stress, critical_stress):
     return jnp.where(inside, critical_stress / jnp.where(inside, max_stress, 1.0), 1.0)
 
 
-def critical_radius(solution: PipeSolution, critical_stress) -> jax.Array:
+def critical_radius(
+    solution: PipeSolution, critical_stress: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*batch"]:
     """r_crit = min(σ_crit/σ_w, 1)·A [m]: cells inside it never see σ > σ_crit (thesis (3.25)).
 
     Rheology independent, because σ(r) = −G r/2 is linear for every ink (pub1 eq. (2)).
@@ -190,7 +197,9 @@ def survival_sharp_power_law(max_stress, critical_stress, n) -> jax.Array:
     return _sharp_power_law(x, _as_float(n))
 
 
-def survival_sharp(solution: PipeSolution, critical_stress) -> jax.Array:
+def survival_sharp(
+    solution: PipeSolution, critical_stress: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*batch"]:
     """Surviving cell fraction for a sharp damage threshold σ_crit [Pa], any ink [-].
 
     The fraction of the flow inside r_crit = min(σ_crit/σ_w, 1)·A, ω = Q(r_crit)/Q (thesis (3.21) with
@@ -291,7 +300,7 @@ def survival_gaussian(
 # ============================================================== nozzle exit (5.15)-(5.18), pub3 (16)-(17)
 
 
-def exit_elongation_rate(solution: PipeSolution) -> jax.Array:
+def exit_elongation_rate(solution: PipeSolution) -> Float[Array, "*batch"]:
     """Mean elongation rate at the nozzle exit |ε̇| ≈ (u_max − ū)/(2R) [1/s] (thesis (5.15), pub3 eq. (16)).
 
     The plug-flow transition of the free strand takes about one diameter 2R for every rheology (pub3).
@@ -300,12 +309,12 @@ def exit_elongation_rate(solution: PipeSolution) -> jax.Array:
     return (solution.u_max - solution.u_avg) / (2.0 * solution.radius)
 
 
-def exit_strain_rate(solution: PipeSolution) -> jax.Array:
+def exit_strain_rate(solution: PipeSolution) -> Float[Array, "*batch"]:
     """Scalar strain rate of the exit elongation Ṡ = √3 |ε̇| [1/s] (thesis (5.17), pub3 (S-19))."""
     return SQRT3 * exit_elongation_rate(solution)
 
 
-def exit_elongational_stress(solution: PipeSolution) -> jax.Array:
+def exit_elongational_stress(solution: PipeSolution) -> Float[Array, "*batch"]:
     """Mean elongational stress at the nozzle exit σ_elong = η(√3 ε̇)·√3 ε̇ [Pa] (pub3 eq. (17)).
 
     Uses the solution's ink viscosity η(γ̇) at γ̇ = Ṡ = √3 |ε̇| (``exit_strain_rate``). This is pub3's
@@ -544,7 +553,9 @@ def newtonian_cone_strain_rate(radial_distance, polar_angle, half_angle, flow_ra
 # ========================================================================== cell load (S-82), (S-83)
 
 
-def cell_force(solution: PipeSolution, r, cell_radius) -> jax.Array:
+def cell_force(
+    solution: PipeSolution, r: Float[ArrayLike, "*radii"], cell_radius: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*radii"]:
     """Axial hydrodynamic force on a small spherical cell centred at radius r: F_z = 4π R_c² σ(r) [N].
 
     pub1 SI (S-82), valid for cells much smaller than the channel (σ linear across the cell): the force is
@@ -556,7 +567,9 @@ def cell_force(solution: PipeSolution, r, cell_radius) -> jax.Array:
     return 4.0 * jnp.pi * _as_float(cell_radius) ** 2 * solution.shear_stress(r)
 
 
-def cell_strain(solution: PipeSolution, r, youngs_modulus) -> jax.Array:
+def cell_strain(
+    solution: PipeSolution, r: Float[ArrayLike, "*radii"], youngs_modulus: Float[ArrayLike, "*batch"]
+) -> Float[Array, "*radii"]:
     """Linear-elastic estimate of the cell strain ε(r) = σ(r)/E [-] (pub1 SI (S-83)).
 
     ``r`` [m] in [0, A], ``youngs_modulus`` E [Pa] (cells: 1–10 kPa). A rough bound: real cells strain-harden.
