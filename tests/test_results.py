@@ -247,3 +247,25 @@ def test_float32_failures_blame_the_precision():
         assert "float32" in text and "fold" not in text, text
     else:  # float32 happened to converge on this machine: then nothing is mis-blamed
         assert text.startswith("CONVERGED"), text
+
+
+def test_nozzle_results_under_jit_with_a_traced_modulus():
+    """roscoe.nozzle_shear_profile / exit_elongation under jit: a valid µ is successful and equals the eager
+    call; a traced µ <= 0 gives invalid_parameter (never a plausible stress marked converged)."""
+    solution = pipe.solve(Newtonian(eta=1.0), 100e-6, pressure_gradient=-1e6)
+    r = jnp.linspace(10e-6, 90e-6, 3)
+
+    @jax.jit
+    def both(mu):
+        profile = roscoe.nozzle_shear_profile(solution, r, mu, 1.0, 1.0, cell_radius=8e-6, throw=False)
+        exit_ = roscoe.exit_elongation(solution, mu, 1.0, throw=False)
+        return profile, exit_
+
+    profile, exit_ = both(jnp.asarray(1e3))
+    assert bool(jnp.all(profile.result == RESULTS.successful)) and bool(exit_.result == RESULTS.successful)
+    eager = roscoe.nozzle_shear_profile(solution, r, 1e3, 1.0, 1.0, cell_radius=8e-6)
+    np.testing.assert_allclose(profile.von_mises_stress, eager.von_mises_stress, rtol=1e-12)
+    bad_profile, bad_exit = both(jnp.asarray(-1e3))
+    assert bool(jnp.all(bad_profile.result == RESULTS.invalid_parameter))
+    assert bool(bad_exit.result == RESULTS.invalid_parameter)
+    assert not bool(jnp.any(bad_profile.converged))
