@@ -37,11 +37,10 @@ OUT.mkdir(parents=True, exist_ok=True)
 # %%
 radius, E_true, w_true = 8.6e-6, 200.0, 0.4
 delta = np.linspace(0.05, 0.6, 25)
-table = fit_afm._afm_master.interpolant(fit_afm.master_curves())  # cached F/(E R²) over (δ, w, ν)
 
 
 def master(d):
-    return np.asarray(fit_afm._afm_master.master_force(table, np.asarray(d), w_true, 0.48))
+    return np.asarray(fit_afm.master_force(np.asarray(d), w_true, 0.48))  # cached F/(E R²) over (δ, w, ν)
 
 
 model = E_true * radius**2 * master(delta)

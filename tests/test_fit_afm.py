@@ -338,3 +338,18 @@ def test_fit_nu_on_a_table_with_several_nu(curves):
     assert result.nu == pytest.approx(0.47, abs=1e-4)
     assert result.E == pytest.approx(180.0, rel=1e-3) and result.w == pytest.approx(0.6, abs=1e-3)
     assert "nu" in result.fitted
+
+
+def test_public_master_force_is_the_fits_model():
+    """fit.afm.master_force (the public face of the master-curve model the fits and the notebook use): equal to
+    the tabulated values at the table's nodes (the interpolant passes through them, 1e-12) and 0 for δ <= 0."""
+    curves = fit_afm.master_curves()
+    j = int(np.argmin(np.abs(np.asarray(curves.w) - 0.5)))
+    k = int(np.argmin(np.abs(np.asarray(curves.nu) - 0.48)))
+    nodes = np.asarray(curves.deformation)[3:6]
+    expected = np.asarray(curves.force)[k, j, 3:6]  # force is tabulated as (nu, w, deformation)
+    values = np.asarray(
+        fit_afm.master_force(nodes, float(np.asarray(curves.w)[j]), float(np.asarray(curves.nu)[k]))
+    )
+    np.testing.assert_allclose(values, expected, rtol=1e-12)
+    assert float(fit_afm.master_force(0.0, 0.5)) == 0.0

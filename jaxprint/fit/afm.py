@@ -26,6 +26,7 @@ import functools
 import math
 from typing import Literal
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -43,12 +44,22 @@ __all__ = [
     "scan_w",
     "master_curves",
     "indentation_master_curves",
+    "master_force",
 ]
 
 
 @functools.lru_cache(maxsize=4)
 def _cached_table(path):
     return _afm_master.load(path)
+
+
+def master_force(deformation, w, nu=0.48, curves=None) -> jax.Array:
+    """F/(E R²) [-] of a plate-compressed Mooney–Rivlin cell at relative deformation δ = deformation (any
+    shape), weight ``w`` and Poisson ratio ``nu`` (scalars), interpolated smoothly in the master curves
+    ``curves`` (default: the cached table, :func:`master_curves`); 0 for δ <= 0. The model the fits use:
+    F = E R² f_{w,ν}(δ)."""
+    table = _afm_master.interpolant(master_curves() if curves is None else curves)
+    return _afm_master.master_force(table, jnp.asarray(deformation), w, nu)
 
 
 def master_curves(path=None) -> _afm_master.MasterCurves:
