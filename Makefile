@@ -4,6 +4,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.jaxprint-installed
+# pytest-xdist workers (one per core; each test file stays in one worker, so module fixtures are built once)
+TEST_WORKERS ?= auto
+PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 .PHONY: setup demo test test-fast bench lint clean
 
@@ -19,11 +22,11 @@ demo: $(STAMP)
 	$(BIN)/jaxprint demo --output demo-output --force
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
 
 # the developer's loop: every module, without the long validations (marked `slow`); under 4 minutes on 2 cores
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/jaxprint bench
