@@ -17,6 +17,10 @@ whose flow curve is not strictly increasing is rejected at construction with an 
 parameter. Parameters are checked when they are concrete; under ``jit``/``vmap`` tracing they cannot raise, so
 every model has ``valid()``, the same ranges as a traced boolean array (broadcast over the parameters), which
 the solvers fold into their ``result`` as ``RESULTS.invalid_parameter`` (:mod:`jaxprint.results`).
+
+Dtypes follow the inputs (the project's policy): parameters given as float32 arrays stay float32 and the
+model evaluates in float32; Python numbers and integers become JAX's default float (float64 with
+``jax_enable_x64``). ``pipe.solve`` needs float64 and warns otherwise.
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
-from ._numerics import check_value, is_concrete, safe_log, safe_pow
+from ._numerics import as_float, check_value, is_concrete, safe_log, safe_pow
 
 __all__ = [
     "AbstractInk",
@@ -46,7 +51,23 @@ _MAX_INVERSE_ITERATIONS = 200
 
 
 def _as_float(value) -> jax.Array:
-    return jnp.asarray(value, dtype=jnp.result_type(float))
+    """jaxprint's dtype policy (``_numerics.as_float``): floating inputs keep their dtype (a float32 array
+    stays float32, so an ink built from float32 data evaluates in float32), Python numbers and integers get
+    JAX's default float. The accuracy-critical solvers that use the inks (``pipe.solve``) need float64 and
+    say so."""
+    return as_float(value)
+
+
+def _as_floats(*values) -> tuple[jax.Array, ...]:
+    """The parameters of one model in one dtype: the promoted dtype of the floating inputs (so a default
+    ``eta_inf=0.0`` does not turn a float32 model into float64), JAX's default float if none is floating."""
+    floating = [
+        v.dtype
+        for v in values
+        if getattr(v, "dtype", None) is not None and jnp.issubdtype(v.dtype, jnp.floating)
+    ]
+    dtype = jnp.result_type(*floating) if floating else jnp.result_type(float)
+    return tuple(jnp.asarray(v, dtype=dtype) for v in values)
 
 
 def _positive(x) -> jax.Array:
@@ -63,11 +84,11 @@ class AbstractInk(eqx.Module):
     """A generalized Newtonian fluid: viscosity as a function of the scalar shear rate."""
 
     @abc.abstractmethod
-    def viscosity(self, shear_rate):
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         """Viscosity η(γ̇) [Pa s] for γ̇ >= 0 [1/s]."""
 
     @abc.abstractmethod
-    def log_stress(self, log_shear_rate):
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         """ln σ(γ̇) as a function of ln γ̇ (σ in Pa, γ̇ in 1/s); the numerically stable flow curve."""
 
     @abc.abstractmethod
@@ -97,12 +118,12 @@ class AbstractInk(eqx.Module):
         exact pipe solver to place its quadrature; ``None`` for scale-free models."""
         return None
 
-    def stress(self, shear_rate):
+    def stress(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         """Flow curve σ(γ̇) = η(γ̇) γ̇ [Pa] (pub1 eq. (2))."""
         shear_rate = _as_float(shear_rate)
         return self.viscosity(shear_rate) * shear_rate
 
-    def shear_rate_at_stress(self, stress):
+    def shear_rate_at_stress(self, stress: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         """Inverse flow curve γ̇(σ) [1/s] for a shear stress σ [Pa]; odd in σ.
 
         Raises ``ValueError`` (for concrete input) if |σ| reaches the model's ``stress_limit`` (no shear rate
@@ -180,7 +201,7 @@ def _newton_log_inverse(ink: AbstractInk, stress: jax.Array) -> jax.Array:
 
 
 @jax.custom_jvp
-def invert_flow_curve(ink: AbstractInk, stress: jax.Array) -> jax.Array:
+def invert_flow_curve(ink: AbstractInk, stress: Float[Array, " *shape"]) -> Float[Array, " *shape"]:
     """γ̇ with σ(γ̇) = stress for 0 <= stress < stress_limit, by safeguarded Newton (``_newton_log_inverse``).
 
     Differentiable in ``stress`` and in every ink parameter by implicit differentiation of σ(γ̇; θ) = τ.
@@ -220,14 +241,14 @@ class Newtonian(AbstractInk):
         check_value("Newtonian", "eta", eta, low=0.0, low_open=True, unit="Pa s")
         self.eta = _as_float(eta)
 
-    def viscosity(self, shear_rate):
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         shear_rate = _as_float(shear_rate)
         return (
             jnp.broadcast_to(self.eta, jnp.broadcast_shapes(jnp.shape(self.eta), shear_rate.shape))
             + 0.0 * shear_rate
         )
 
-    def log_stress(self, log_shear_rate):
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         return log_shear_rate + jnp.log(self.eta)
 
     def stress_limit(self):
@@ -255,10 +276,9 @@ class PowerLaw(AbstractInk):
     def __init__(self, m, n):
         check_value("PowerLaw", "m", m, low=0.0, low_open=True, unit="Pa s^n")
         check_value("PowerLaw", "n", n, low=0.0, low_open=True)
-        self.m = _as_float(m)
-        self.n = _as_float(n)
+        self.m, self.n = _as_floats(m, n)
 
-    def viscosity(self, shear_rate):
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         shear_rate = _as_float(shear_rate)
         positive = shear_rate > 0
         safe = jnp.where(positive, shear_rate, 1.0)
@@ -266,11 +286,11 @@ class PowerLaw(AbstractInk):
         at_zero = jnp.where(self.n < 1, jnp.inf, jnp.where(self.n == 1, self.m, 0.0))
         return jnp.where(positive, value, at_zero)
 
-    def stress(self, shear_rate):
+    def stress(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         shear_rate = _as_float(shear_rate)
         return self.m * safe_pow(jnp.abs(shear_rate), self.n) * jnp.sign(shear_rate)
 
-    def log_stress(self, log_shear_rate):
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         return jnp.log(self.m) + self.n * log_shear_rate
 
     def stress_limit(self):
@@ -284,12 +304,16 @@ class PowerLaw(AbstractInk):
         return _positive(self.m) & _positive(self.n)
 
 
-def cross_viscosity(eta0, eta_inf, K, alpha, shear_rate):
+def cross_viscosity(
+    eta0, eta_inf, K, alpha, shear_rate: Float[ArrayLike, " *shape"]
+) -> Float[Array, " *shape"]:
     """η = η∞ + (η0 − η∞)/(1 + (K γ̇)^α) (thesis (2.8); η∞ = 0 gives (2.9), pub1 eq. (10))."""
     return eta_inf + (eta0 - eta_inf) / (1.0 + safe_pow(K * shear_rate, alpha))
 
 
-def carreau_yasuda_viscosity(eta0, eta_inf, K, a1, a2, shear_rate):
+def carreau_yasuda_viscosity(
+    eta0, eta_inf, K, a1, a2, shear_rate: Float[ArrayLike, " *shape"]
+) -> Float[Array, " *shape"]:
     """η = η∞ + (η0 − η∞)/[1 + (K γ̇)^a1]^(a2/a1) (pub1 eq. (9)/(S-87), thesis (2.12))."""
     x = safe_pow(K * shear_rate, a1)
     return eta_inf + (eta0 - eta_inf) * jnp.exp(-(a2 / a1) * jnp.log1p(x))
@@ -322,15 +346,12 @@ class Cross(AbstractInk):
                 f"Cross: parameter 'eta_inf' = {np.max(eta_inf):g} Pa s must be below eta0 = {np.min(eta0):g} "
                 f"Pa s (valid range [0, eta0))"
             )
-        self.eta0 = _as_float(eta0)
-        self.K = _as_float(K)
-        self.alpha = _as_float(alpha)
-        self.eta_inf = _as_float(eta_inf)
+        self.eta0, self.K, self.alpha, self.eta_inf = _as_floats(eta0, K, alpha, eta_inf)
 
-    def viscosity(self, shear_rate):
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         return cross_viscosity(self.eta0, self.eta_inf, self.K, self.alpha, _as_float(shear_rate))
 
-    def log_stress(self, log_shear_rate):
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         x = jnp.exp(self.alpha * (jnp.log(self.K) + log_shear_rate))
         eta = self.eta_inf + (self.eta0 - self.eta_inf) / (1.0 + x)
         return log_shear_rate + jnp.log(eta)
@@ -413,18 +434,14 @@ class CarreauYasuda(AbstractInk):
                 )
             if np.any(a2_ > 1.0):
                 _check_cy_monotone(e0, ei, a1_, a2_)
-        self.eta0 = _as_float(eta0)
-        self.eta_inf = _as_float(eta_inf)
-        self.K = _as_float(K)
-        self.a1 = _as_float(a1)
-        self.a2 = _as_float(a2)
+        self.eta0, self.eta_inf, self.K, self.a1, self.a2 = _as_floats(eta0, eta_inf, K, a1, a2)
 
-    def viscosity(self, shear_rate):
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         return carreau_yasuda_viscosity(
             self.eta0, self.eta_inf, self.K, self.a1, self.a2, _as_float(shear_rate)
         )
 
-    def log_stress(self, log_shear_rate):
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         log_x = self.a1 * (jnp.log(self.K) + log_shear_rate)
         log_term = jnp.log(self.eta0 - self.eta_inf) - (self.a2 / self.a1) * jnp.logaddexp(0.0, log_x)
         eta = self.eta_inf + jnp.exp(log_term)
@@ -567,8 +584,7 @@ class Tabulated(AbstractInk):
                     f"{g[i + 1]:g} 1/s ({e[i + 1]:g} Pa s) gives σ = {s[i + 1]:g} Pa <= {s[i]:g} Pa at "
                     f"{g[i]:g} 1/s (valid: η_(i+1) > η_i γ̇_i/γ̇_(i+1))"
                 )
-        shear_rate = _as_float(shear_rate)
-        viscosity = _as_float(viscosity)
+        shear_rate, viscosity = _as_floats(shear_rate, viscosity)
         self.log_shear_rate = jnp.log(shear_rate)
         self.log_stress_points = jnp.log(viscosity) + self.log_shear_rate
 
@@ -582,7 +598,7 @@ class Tabulated(AbstractInk):
         interior = (w1 + w2) / (w1 / delta[:-1] + w2 / delta[1:])
         return jnp.concatenate([delta[:1], interior, delta[-1:]]), h, delta
 
-    def log_stress(self, log_shear_rate):
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         x_k, y_k = jnp.asarray(self.log_shear_rate), jnp.asarray(self.log_stress_points)
         d, h, _ = self._slopes()
         x = jnp.asarray(log_shear_rate)
@@ -598,7 +614,7 @@ class Tabulated(AbstractInk):
         above = y_k[-1] + (x - x_k[-1])
         return jnp.where(x < x_k[0], below, jnp.where(x > x_k[-1], above, inside))
 
-    def viscosity(self, shear_rate):
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
         shear_rate = _as_float(shear_rate)
         log_rate = safe_log(shear_rate)
         finite = jnp.isfinite(log_rate)

@@ -228,3 +228,21 @@ def test_make_ink_aliases():
     ink = R.make_ink("Carreau-Yasuda", eta0=1.0, eta_inf=0.0, K=1.0, a1=1.0, a2=0.5)
     assert isinstance(ink, R.CarreauYasuda)
     assert isinstance(R.make_ink("power-law", m=1.0, n=0.5), R.PowerLaw)
+
+
+# ------------------------------------------------------------------------------------------- dtype policy
+def test_dtype_follows_the_parameters():
+    """Float32 parameters keep float32 (the model evaluates in float32, within float32 rounding of the
+    float64 value); Python numbers get the default float (float64 here: conftest enables x64)."""
+    f32 = np.float32
+    ink32 = R.Cross(eta0=f32(6.8), K=f32(0.0358), alpha=f32(0.78))
+    ink64 = R.Cross(eta0=6.8, K=0.0358, alpha=0.78)
+    assert ink32.eta0.dtype == jnp.float32 and ink64.eta0.dtype == jnp.float64
+    rate32 = jnp.asarray([1.0, 100.0], jnp.float32)
+    eta32 = ink32.viscosity(rate32)
+    assert eta32.dtype == jnp.float32
+    eta64 = ink64.viscosity(jnp.asarray([1.0, 100.0]))
+    # float32 rounding of the parameters and the arithmetic: a few ulp of 2^-23 ~ 1.2e-7
+    np.testing.assert_allclose(np.asarray(eta32, np.float64), np.asarray(eta64), rtol=2e-6)
+    for model in (R.Newtonian(f32(2.0)), R.PowerLaw(f32(3.0), f32(0.5))):
+        assert model.viscosity(rate32).dtype == jnp.float32

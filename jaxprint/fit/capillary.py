@@ -26,6 +26,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Float
 
 from .. import pipe, rheology
 from .._numerics import check_value
@@ -372,14 +373,14 @@ def _wall_rates_compiled(ink, gradient, radius):
 
 
 def fit(
-    pressure_drop,
-    flow_rate=None,
+    pressure_drop: Float[ArrayLike, " n"],
+    flow_rate: Float[ArrayLike, " n"] | None = None,
     *,
-    radius,
-    length,
-    mass_flow_rate=None,
-    density=None,
-    sigma=None,
+    radius: float,
+    length: float,
+    mass_flow_rate: Float[ArrayLike, " n"] | None = None,
+    density: float | None = None,
+    sigma: Float[ArrayLike, " n"] | None = None,
     model: str = "cross",
     residuals: str = "log",
     entrance_correction: bool = False,
@@ -464,8 +465,8 @@ def fit(
 
 
 def compare(
-    pressure_drop,
-    flow_rate=None,
+    pressure_drop: Float[ArrayLike, " n"],
+    flow_rate: Float[ArrayLike, " n"] | None = None,
     *,
     models: Sequence[str] = ("newtonian", "power-law", "cross", "carreau-yasuda"),
     criterion: str = "aicc",
@@ -523,7 +524,9 @@ def compare(
     return fits, text
 
 
-def rabinowitsch(pressure_drop, flow_rate, *, radius, length) -> dict:
+def rabinowitsch(
+    pressure_drop: Float[ArrayLike, " n"], flow_rate: Float[ArrayLike, " n"], *, radius: float, length: float
+) -> dict:
     """Model-free Rabinowitsch–Mooney evaluation of capillary data, per needle.
 
     σ_w = Δp R/(2L), γ̇_app = 4Q/(πR³), b = d ln Q/d ln σ_w (second-order finite differences of the data sorted

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.stats
+from jaxtyping import ArrayLike, Float
 
 from .. import rheology
 from .._numerics import check_value
@@ -65,7 +66,7 @@ def _prepare(shear_rate, viscosity, sigma) -> dict:
     return data
 
 
-def initial_guess(model: str, shear_rate, viscosity) -> dict:
+def initial_guess(model: str, shear_rate: Float[ArrayLike, " n"], viscosity: Float[ArrayLike, " n"]) -> dict:
     """Automatic starting values from the data alone.
 
     A straight line ln η = ln m + (n − 1) ln γ̇ through the upper half of the shear rates gives the power law;
@@ -205,11 +206,11 @@ class RotationalFit(FitResultView):
 
 
 def fit(
-    shear_rate,
-    viscosity,
+    shear_rate: Float[ArrayLike, " n"],
+    viscosity: Float[ArrayLike, " n"],
     *,
     model: str = "cross",
-    sigma=None,
+    sigma: Float[ArrayLike, " n"] | None = None,
     residuals: str = "log",
     initial: dict | None = None,
     confidence_level: float = 0.95,

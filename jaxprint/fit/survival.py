@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.stats
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import printing
 from .._numerics import check_value
@@ -43,7 +44,9 @@ _START_RELATIVE_SPREADS = (0.03, 0.1, 0.25, 0.5, 1.0)
 _START_POINTS = 24
 
 
-def model(max_stress, critical_stress, spread, n=1.0, renormalize: bool = False):
+def model(
+    max_stress: Float[ArrayLike, " *shape"], critical_stress, spread, n=1.0, renormalize: bool = False
+) -> Float[Array, " *shape"]:
     """ω̃(σ_max; σ_crit, ν) of thesis (3.28) for a power-law ink of flow index ``n`` [-]."""
     return printing.survival_gaussian_power_law(
         max_stress, critical_stress, spread, n, renormalize=renormalize
@@ -96,7 +99,12 @@ def _grid_loss(data, grid, renormalize):
     return jnp.sum(omega**2, axis=-1)
 
 
-def initial_guess(max_stress, viability, n=1.0, renormalize: bool = False) -> dict:
+def initial_guess(
+    max_stress: Float[ArrayLike, " n"],
+    viability: Float[ArrayLike, " n"],
+    n: float = 1.0,
+    renormalize: bool = False,
+) -> dict:
     """Automatic starting values: the best point of a coarse grid of σ_crit (log-spaced over the data's stress
     range widened ×3 both ways) and ν/σ_crit in {0.03, 0.1, 0.25, 0.5, 1}, by the unweighted sum of squares."""
     data = _prepare(max_stress, viability, n, None)
@@ -183,11 +191,11 @@ class SurvivalFit(FitResultView):
 
 
 def fit(
-    max_stress,
-    viability,
+    max_stress: Float[ArrayLike, " n"],
+    viability: Float[ArrayLike, " n"],
     *,
-    n=1.0,
-    sigma=None,
+    n: float = 1.0,
+    sigma: Float[ArrayLike, " n"] | None = None,
     renormalize: bool = False,
     initial: dict | None = None,
     confidence_level: float = 0.95,
