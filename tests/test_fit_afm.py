@@ -120,6 +120,65 @@ def test_cached_table_hertz_limit_and_w_order(curves):
     assert np.all((ratio >= 1.0) & (ratio <= 1.5)), ratio
 
 
+def _drop_nu(curves, k):
+    keep = np.arange(len(curves.nu)) != k
+    return curves._replace(
+        nu=curves.nu[keep],
+        **{
+            n: getattr(curves, n)[keep]
+            for n in ("force", "cell_stress", "taylor_deformation", "volume_ratio")
+        },
+    )
+
+
+def test_nu_interpolation_leave_one_out(curves):
+    """The table spans ν = 0.3 … 0.49 (7 nodes, cubic Hermite in ν). Oracle: the simulated curves at the
+    nodes 0.35 and 0.465, predicted from the other six (twice the node spacing there, so an upper bound of
+    the shipped table's error between nodes). Measured when the table was made: max 6.1 % / 0.84 % (at
+    δ = 0.7, w = 0.25, where a compressible cell collapses fastest), median 0.2 % / 0.04 %; the bounds
+    leave ~20 % room for rounding of the stored table."""
+    assert curves.nu[0] == pytest.approx(0.3) and curves.nu[-1] == pytest.approx(0.49)
+    for nu, worst, typical in ((0.35, 0.075, 0.003), (0.465, 0.011, 0.0008)):
+        k = int(np.argmin(np.abs(curves.nu - nu)))
+        assert curves.nu[k] == pytest.approx(nu)
+        reduced = _afm_master.interpolant(_drop_nu(curves, k))
+        errors = np.stack(
+            [
+                np.asarray(_afm_master.master_force(reduced, curves.deformation, w, nu)) / curves.force[k, i]
+                - 1
+                for i, w in enumerate(curves.w)
+            ]
+        )
+        assert np.max(np.abs(errors)) < worst and np.median(np.abs(errors)) < typical, (nu, errors)
+
+
+def test_nu_interpolation_exact_at_nodes_and_monotone(curves, table):
+    """At every ν node the interpolant returns the node's curve (the Hermite basis is interpolating), and
+    between nodes f stays within the bracket of its neighbours (Fritsch–Carlson slopes: no overshoot)."""
+    j = np.arange(0, len(curves.deformation), 4)
+    d = curves.deformation[j]
+    for k, nu in enumerate(curves.nu):
+        for i, w in enumerate(curves.w):
+            got = np.asarray(_afm_master.master_force(table, d, w, nu))
+            np.testing.assert_allclose(got, curves.force[k, i, j], rtol=1e-12)
+    for k in range(len(curves.nu) - 1):
+        mid = 0.5 * (curves.nu[k] + curves.nu[k + 1])
+        got = np.asarray(_afm_master.master_force(table, d, 0.5, mid))
+        lo = np.minimum(curves.force[k, 1, j], curves.force[k + 1, 1, j])
+        hi = np.maximum(curves.force[k, 1, j], curves.force[k + 1, 1, j])
+        assert np.all((got >= lo * (1 - 1e-12)) & (got <= hi * (1 + 1e-12))), (mid, got, lo, hi)
+
+
+def test_fit_at_a_new_nu_recovers_E(curves, table):
+    """A noiseless curve made from the table at ν = 0.42 (between nodes) is fitted at that ν: E and w come
+    back to 1e-6 (the fit's own model; checks that ν reaches the model and the optimiser)."""
+    d = np.linspace(0.05, 0.6, 30)
+    force = 300.0 * R**2 * np.asarray(_afm_master.master_force(table, d, 0.6, 0.42))
+    result = fit_afm.fit(fit_afm.AFMData(d, force, R), nu=0.42)
+    assert result.E == pytest.approx(300.0, rel=1e-6) and result.w == pytest.approx(0.6, abs=1e-5)
+    assert result.nu == 0.42
+
+
 # ---------------------------------------------------------------------------------------------- interpolation
 
 
@@ -267,8 +326,8 @@ def test_hertz_underestimates_a_hardening_cell(table):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"fit_nu": True}, "several nu"),
-        ({"nu": 0.3}, "'nu'"),
+        ({"nu": 0.25}, "'nu'"),  # the shipped table spans nu = 0.3 ... 0.49
+        ({"nu": 0.5}, "'nu'"),
         ({"w": 1.5}, "'w'"),
         ({"residuals": "log"}, "residuals"),
     ],
@@ -277,6 +336,20 @@ def test_fit_bad_options(table, kwargs, match):
     d, force = _synthetic(table, 200.0, 0.5, noise=0.0, seed=0)
     with pytest.raises(ValueError, match=match):
         fit_afm.fit(fit_afm.AFMData(d, force, R), **kwargs)
+
+
+def test_fit_nu_needs_several_nu(curves, table):
+    d, force = _synthetic(table, 200.0, 0.5, noise=0.0, seed=0)
+    k = int(np.argmin(np.abs(curves.nu - NU)))
+    single = curves._replace(
+        nu=curves.nu[k : k + 1],
+        **{
+            name: getattr(curves, name)[k : k + 1]
+            for name in ("force", "cell_stress", "taylor_deformation", "volume_ratio")
+        },
+    )
+    with pytest.raises(ValueError, match="several nu"):
+        fit_afm.fit(fit_afm.AFMData(d, force, R), fit_nu=True, curves=single)
 
 
 def test_fit_refuses_data_beyond_the_table(curves, table):

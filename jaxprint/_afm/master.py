@@ -9,7 +9,9 @@ serves every fit of E. The table is interpolated smoothly (:func:`master_force`,
   the first node's local exponent, zero for δ <= 0;
 * along w, a cubic Hermite with Fritsch–Carlson slopes of the node values and of their δ-slopes (f is
   monotone in w, spec §9.5);
-* along ν, the Lagrange polynomial through the ν nodes (three or fewer: the dependence is weak and smooth).
+* along ν, the Lagrange polynomial through the ν nodes for three or fewer nodes; for four or more a cubic
+  Hermite with Fritsch–Carlson slopes (as along w) of every node array, so a table over ν = 0.3 … 0.49 is
+  not interpolated by a high-degree polynomial. At a node the interpolant returns that node's curve exactly.
 
 The cached table (``jaxprint/data/afm_master_curves.npz``) is made by :func:`compute` through
 ``jaxprint afm master-curves --output FILE`` and records the mesh, the solver settings and a hash of both.
@@ -39,6 +41,8 @@ DEFAULT_W = (0.25, 0.5, 0.75, 1.0)
 DEFAULT_NU = (0.48,)
 DEFAULT_DEFORMATION = tuple(np.round(np.arange(1, 29) * 0.025, 6))
 DEFAULT_ELEMENT_SIZE = 0.15
+#: from this many ν nodes on, ν is interpolated by cubic Hermite instead of the Lagrange polynomial
+_HERMITE_NU_NODES = 4
 
 
 class MasterCurves(NamedTuple):
@@ -191,6 +195,34 @@ def merge(tables) -> MasterCurves:
     )
 
 
+def merge_nu(tables) -> MasterCurves:
+    """One table from several computed on the same w and δ grids at different ν (e.g. one run per ν)."""
+    tables = sorted(tables, key=lambda t: float(t.nu[0]))
+    first = tables[0]
+    for t in tables[1:]:
+        same_w = t.w.shape == first.w.shape and np.allclose(t.w, first.w, rtol=1e-12, atol=0)
+        same_d = t.deformation.shape == first.deformation.shape and np.allclose(
+            t.deformation, first.deformation, rtol=1e-12, atol=0
+        )  # grids made as k·step may differ from the rounded defaults in the last bit
+        if not (same_w and same_d):
+            raise ValueError("master_curves.merge_nu: the tables have different w or deformation grids")
+    nu = np.concatenate([t.nu for t in tables])
+    if np.any(np.diff(nu) <= 0):
+        raise ValueError(f"master_curves.merge_nu: repeated nu values {nu}")
+    fields = {
+        name: np.concatenate([getattr(t, name) for t in tables], axis=0)
+        for name in ("force", "cell_stress", "taylor_deformation", "volume_ratio")
+    }
+    metadata = dict(first.metadata)
+    metadata["seconds_per_curve"] = [s for t in tables for s in t.metadata.get("seconds_per_curve", [])]
+    metadata["total_seconds"] = sum(t.metadata.get("total_seconds", 0.0) for t in tables)
+    metadata["merged_nu_from"] = [
+        {"nu": [float(x) for x in t.nu], "date": t.metadata.get("date"), "mesh": t.metadata.get("mesh")}
+        for t in tables
+    ]
+    return MasterCurves(nu=nu, w=first.w, deformation=first.deformation, metadata=metadata, **fields)
+
+
 def save(path, curves: MasterCurves, *, force: bool = False) -> Path:
     """Write ``curves`` as an npz file (refuses to overwrite unless ``force``)."""
     from ..io import check_can_write
@@ -282,6 +314,8 @@ class Interpolant(NamedTuple):
     slope: jax.Array  # d log f / d log δ at the nodes
     value_w: jax.Array  # ∂(log f)/∂w at the nodes
     slope_w: jax.Array  # ∂(slope)/∂w at the nodes
+    # ∂/∂ν of value, slope, value_w, slope_w at the nodes (Fritsch–Carlson), for tables with >= 4 ν nodes
+    nu_slopes: tuple | None = None
 
 
 def interpolant(curves: MasterCurves) -> Interpolant:
@@ -289,14 +323,20 @@ def interpolant(curves: MasterCurves) -> Interpolant:
     v = np.log(curves.force)
     s = _pchip_slopes(u, v, axis=2)
     f64 = jnp.float64
+    v_w = _pchip_slopes(curves.w, v, axis=1)
+    s_w = _pchip_slopes(curves.w, s, axis=1)
+    nu_slopes = None
+    if len(curves.nu) >= _HERMITE_NU_NODES:
+        nu_slopes = tuple(jnp.asarray(_pchip_slopes(curves.nu, a, axis=0), f64) for a in (v, s, v_w, s_w))
     return Interpolant(
         nu=jnp.asarray(curves.nu, f64),
         w=jnp.asarray(curves.w, f64),
         log_deformation=jnp.asarray(u, f64),
         value=jnp.asarray(v, f64),
         slope=jnp.asarray(s, f64),
-        value_w=jnp.asarray(_pchip_slopes(curves.w, v, axis=1), f64),
-        slope_w=jnp.asarray(_pchip_slopes(curves.w, s, axis=1), f64),
+        value_w=jnp.asarray(v_w, f64),
+        slope_w=jnp.asarray(s_w, f64),
+        nu_slopes=nu_slopes,
     )
 
 
@@ -325,13 +365,21 @@ def _lagrange_weights(nodes, x):
     return jnp.stack(weights)
 
 
+def _along_nu(table: Interpolant, nu):
+    """The four node arrays (n_w, n_d) at Poisson ratio ``nu``."""
+    arrays = (table.value, table.slope, table.value_w, table.slope_w)
+    if table.nu_slopes is None:
+        lam = _lagrange_weights(table.nu, nu)
+        return tuple(jnp.tensordot(lam, a, axes=1) for a in arrays)
+    k, h, t = _interval(table.nu, nu)
+    return tuple(
+        _hermite(t, h, a[k], a[k + 1], m[k], m[k + 1]) for a, m in zip(arrays, table.nu_slopes, strict=True)
+    )
+
+
 def master_force(table: Interpolant, deformation, w, nu) -> jax.Array:
     """f_{w,ν}(δ) = F/(E R²) from the table (scalar w and ν; δ any shape); 0 for δ <= 0."""
-    lam = _lagrange_weights(table.nu, nu)
-    comb = lambda a: jnp.tensordot(lam, a, axes=1)  # noqa: E731
-    value, slope, value_w, slope_w = (
-        comb(a) for a in (table.value, table.slope, table.value_w, table.slope_w)
-    )
+    value, slope, value_w, slope_w = _along_nu(table, nu)
     i, h, t = _interval(table.w, w)
     v_nodes = _hermite(t, h, value[i], value[i + 1], value_w[i], value_w[i + 1])
     s_nodes = _hermite(t, h, slope[i], slope[i + 1], slope_w[i], slope_w[i + 1])
