@@ -40,6 +40,18 @@ import numpy as np
 
 from . import hyperelastic
 from ._afm import solver as _solver
+from ._afm.halfspace import MODELS as HALFSPACE_MODELS  # half-space indentation models (re-exported)
+from ._afm.halfspace import (
+    HalfSpaceModel,
+    cone,
+    indentation_force,
+    paraboloid,
+    pyramid3,
+    pyramid4,
+    sneddon_sphere,
+    sneddon_sphere_contact_radius,
+    sneddon_sphere_indentation,
+)
 from ._numerics import check_value, warn_if_float32
 from .mesh import TetMesh, reference_geometry
 from .results import RESULTS, fail_if
@@ -54,6 +66,17 @@ __all__ = [
     "IndentationCurve",
     "compress",
     "indent",
+    # half-space indentation models of AFM tips (jaxprint._afm.halfspace)
+    "HALFSPACE_MODELS",
+    "HalfSpaceModel",
+    "indentation_force",
+    "paraboloid",
+    "sneddon_sphere",
+    "sneddon_sphere_contact_radius",
+    "sneddon_sphere_indentation",
+    "cone",
+    "pyramid4",
+    "pyramid3",
 ]
 
 _F64 = jnp.float64

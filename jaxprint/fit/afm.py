@@ -32,6 +32,13 @@ import numpy as np
 
 from .._afm import master as _afm_master
 from .._numerics import check_value
+from ._halfspace import (  # half-space indentation fits of real AFM curves (re-exported)
+    IndentationFit,
+    IndentationMapFit,
+    IndentationQuality,
+    fit_indentation_curve,
+    fit_indentation_map,
+)
 from ._least_squares import FitResult, FitResultView, Parameter, least_squares
 
 __all__ = [
@@ -45,6 +52,12 @@ __all__ = [
     "master_curves",
     "indentation_master_curves",
     "master_force",
+    # half-space indentation fits (jaxprint.fit._halfspace)
+    "IndentationFit",
+    "IndentationMapFit",
+    "IndentationQuality",
+    "fit_indentation_curve",
+    "fit_indentation_map",
 ]
 
 
