@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 
 import numpy as np
@@ -70,10 +69,10 @@ def test_round_trip_simulate_csv_fit(simulated, capsys):
     _, folder = simulated
     status, out, err = _run(capsys, "fit", "afm", str(folder / "curve.csv"), "--radius", "8.6um", "--json")
     assert status == 0, err
-    result = json.loads(out)
+    result = json.loads(out)["curves"][0]
     assert result["E"] == pytest.approx(200.0, rel=0.10)
     assert abs(result["w"] - 0.5) < 0.3
-    assert result["hertz"]["E"] > 0 and result["hertz"]["rss"] > result["model"]["rss"]
+    assert result["hertz"]["E"] > 0 and result["hertz"]["rss"] > result["rss"]
     status, out, _ = _run(capsys, "fit", "afm", str(folder / "curve.csv"), "--radius", "8.6um", "--w", "0.5")
     assert status == 0 and "E " in out and "Hertz" in out
 
@@ -93,7 +92,7 @@ def test_fit_reads_units_gap_and_plots(tmp_path, capsys):
     status, out, err = _run(capsys, "fit", "afm", str(path), "--radius", "10um", "--json", "--plot",
                             str(tmp_path / "fit.png"))  # fmt: skip
     assert status == 0, err
-    result = json.loads(out)
+    result = json.loads(out)["curves"][0]
     # noise-free: exact up to the optimiser stopping rule in the flat E–w valley (~1e-6 measured)
     assert result["E"] == pytest.approx(150.0, rel=1e-5) and result["w"] == pytest.approx(0.25, abs=1e-4)
     assert (tmp_path / "fit.png").stat().st_size > 1000
@@ -117,7 +116,7 @@ def test_fit_bad_csv(tmp_path, capsys, content, message):
 
 def test_cli_user_errors(tmp_path, capsys):
     status, _, err = _run(capsys, "fit", "afm", str(tmp_path / "missing.csv"), "--radius", "8um")
-    assert status == 2 and "No such file" in err
+    assert status == 2 and "no such file" in err.lower()
     status, _, err = _run(capsys, "afm", "simulate", "--radius", "-1um", "--E", "1Pa")
     assert status == 2 and "--radius" in err
     status, _, err = _run(
@@ -128,11 +127,12 @@ def test_cli_user_errors(tmp_path, capsys):
         capsys, "afm", "simulate", "--radius", "8um", "--E", "1Pa", "--max-deformation", "0.99"
     )
     assert status == 2 and "--max-deformation" in err
-    if importlib.util.find_spec("afmformats") is None:  # the optional reader: a clear message when missing
-        path = tmp_path / "x.jpk-force"
-        path.write_text("")
-        status, _, err = _run(capsys, "fit", "afm", str(path), "--radius", "8um")
-        assert status == 2 and "pip install afmformats" in err
+    path = tmp_path / "x.jpk-force"  # an empty instrument file: one line that names it, no traceback
+    path.write_text("")
+    status, _, err = _run(capsys, "fit", "afm", str(path), "--radius", "8um")
+    assert (
+        status == 2 and "x.jpk-force" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    )
 
 
 def test_messages_name_the_option_value_and_unit(tmp_path, capsys):

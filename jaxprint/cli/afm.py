@@ -1,17 +1,15 @@
-"""``jaxprint afm simulate``, ``jaxprint afm master-curves`` and ``jaxprint fit afm``: AFM compression of cells.
+"""``jaxprint afm simulate`` and ``jaxprint afm master-curves``: AFM compression of cells; the reader of the
+cell-compression CSV that ``jaxprint fit afm`` (:mod:`jaxprint.cli.afm_fit`) uses for the cell models.
 
 * ``afm simulate``: the force–deformation curve of a cell (radius, E, ν, w) compressed between plates, or the
   force–indentation curve under a colloidal probe (``--probe-radius``), as a table, JSON, CSV, a figure with
   the Hertz comparison, and optionally the deformed meshes for ParaView (``--meshes DIR``: one VTU per point).
 * ``afm master-curves``: re-make the cached dimensionless curves that ``fit afm`` uses.
-* ``fit afm CURVE.csv --radius R``: E and w (optionally ν, a contact offset) with uncertainties, and a Hertz fit
-  for comparison. The CSV needs a header with units in brackets: ``force [nN]`` and one of ``deformation [-]``,
-  ``indentation [um]`` (the compression Δ, or for a probe its displacement since contact) or ``gap [um]``;
-  optionally ``sigma [nN]``. Instrument files (JPK, Asylum, ...) are read through the optional package
-  ``afmformats`` when it is installed.
+* :func:`read_curve_csv`: a compression CSV with a header with units in brackets: ``force [nN]`` and one of
+  ``deformation [-]``, ``indentation [um]`` (the compression Δ, or for a probe its displacement since contact)
+  or ``gap [um]``; optionally ``sigma [nN]``.
 
-Registered by :func:`jaxprint.cli.build_parser` (:func:`add_parser`) and :func:`jaxprint.cli.fit.add_fit_parser`
-(:func:`add_fit_afm_parser`). Usage: ``docs/afm.md``.
+Registered by :func:`jaxprint.cli.build_parser` (:func:`add_parser`). Usage: ``docs/afm.md``.
 """
 
 from __future__ import annotations
@@ -22,14 +20,13 @@ import math
 import sys
 from pathlib import Path
 
-__all__ = ["add_parser", "add_fit_afm_parser", "read_curve_csv", "read_instrument_file"]
+__all__ = ["add_parser", "read_curve_csv"]
 
 FORCE_NAMES = ("force", "f", "load")
 DEFORMATION_NAMES = ("deformation", "strain", "delta", "compression_ratio", "relative_compression")
 INDENTATION_NAMES = ("indentation", "displacement", "compression", "approach", "delta_z")
 GAP_NAMES = ("gap", "plate_distance", "separation", "height")
 SIGMA_NAMES = ("sigma", "force_sigma", "uncertainty", "error")
-INSTRUMENT_SUFFIXES = (".jpk-force", ".jpk-force-map", ".jpk-qi-data", ".ibw", ".h5", ".hdf5")
 
 
 # =========================================================================================== data
@@ -136,48 +133,6 @@ def read_curve_csv(path, radius: float, probe_radius: float | None = None):
     )
 
 
-def read_instrument_file(path, radius: float, probe_radius: float | None = None):
-    """Read the approach segment of an AFM instrument file through the optional package ``afmformats``.
-
-    The indentation is measured from a simple contact-point estimate (the last point where the
-    baseline-corrected force is <= 0 before it rises for good); fit a contact offset (``--fit-offset``) to
-    refine it. Raises ``ValueError`` with the install hint if afmformats is missing.
-    """
-    import numpy as np
-
-    try:
-        import afmformats
-    except ImportError:
-        raise ValueError(
-            f"{path}: reading AFM instrument files needs the optional package 'afmformats' "
-            "(pip install afmformats), or export the curve to CSV"
-        ) from None
-    from ..fit.afm import AFMData
-
-    curves = afmformats.load_data(str(path))
-    if not curves:
-        raise ValueError(f"{path}: afmformats found no force curve")
-    curve = curves[0]
-    segment = np.asarray(curve["segment"])
-    approach = segment == 0
-    force = np.asarray(curve["force"], np.float64)[approach]
-    tip = np.asarray(curve["tip position"], np.float64)[approach]
-    baseline = np.median(force[: max(3, len(force) // 5)])
-    force = force - baseline
-    below = np.flatnonzero(force <= 0)
-    contact = below[-1] if below.size else 0
-    indentation = np.abs(tip[contact] - tip)
-    after = np.arange(len(force)) >= contact
-    scale = radius if probe_radius is not None else 2.0 * radius
-    return AFMData(
-        deformation=indentation[after] / scale,
-        force=force[after],
-        radius=radius,
-        probe_radius=probe_radius,
-        description=f"{int(after.sum())} approach points from {Path(path).name} (afmformats)",
-    )
-
-
 # =========================================================================================== parsers
 
 
@@ -269,50 +224,24 @@ def add_parser(commands) -> argparse.ArgumentParser:
         "on a loaded 2-core machine.",
     )
     master.add_argument("--output", metavar="FILE", required=True, help="the npz file to write")
-    master.add_argument("--w", metavar="LIST", help="w values (default 0,0.125,...,1)")
-    master.add_argument("--nu", metavar="LIST", help="nu values (default 0.48)")
-    master.add_argument("--max-deformation", type=float, default=0.75, metavar="DELTA", help="default 0.75")
+    master.add_argument("--w", metavar="LIST", help="w values (default 0.25,0.5,0.75,1: the shipped table's)")
+    master.add_argument(
+        "--nu",
+        metavar="LIST",
+        help="nu values (default 0.48; the shipped table has 0.3,0.35,0.4,0.45,0.465,0.48,0.49)",
+    )
+    master.add_argument(
+        "--max-deformation",
+        type=float,
+        default=0.7,
+        metavar="DELTA",
+        help="default 0.7 (the shipped table's)",
+    )
     master.add_argument("--step", type=float, default=0.025, metavar="DELTA", help="deformation step (0.025)")
     master.add_argument("--element-size", type=float, default=0.15, metavar="H", help="mesh size (0.15)")
     master.add_argument("--force", action="store_true", help="overwrite an existing file")
     master.set_defaults(handler=_run_master)
     return afm
-
-
-def add_fit_afm_parser(experiments) -> None:
-    """Register ``jaxprint fit afm`` on the ``jaxprint fit`` experiments action."""
-    p = experiments.add_parser(
-        "afm",
-        allow_abbrev=False,
-        help="E and w of a cell from an AFM compression (or colloidal-probe) curve",
-        description="Fit Young's modulus E and the Mooney-Rivlin ratio w (nu fixed unless --fit-nu; optional "
-        "contact offset) to a measured force curve, with uncertainties, and a Hertz fit for comparison. The "
-        "CSV needs 'force [nN]' and one of 'deformation [-]', 'indentation [um]' or 'gap [um]'. Example: "
-        "jaxprint fit afm curve.csv --radius 8.6um",
-    )
-    p.add_argument("data", metavar="CURVE", help="CSV file (or an instrument file read with afmformats)")
-    p.add_argument("--radius", metavar="LENGTH", required=True, help="undeformed cell radius R, e.g. 8.6um")
-    p.add_argument(
-        "--probe-radius", metavar="LENGTH", help="colloidal probe radius (simulates its master curves)"
-    )
-    p.add_argument(
-        "--nu", type=float, default=0.48, help="Poisson ratio (default 0.48; the start with --fit-nu)"
-    )
-    p.add_argument("--w", type=float, help="fix w instead of fitting it")
-    p.add_argument("--fit-nu", action="store_true", help="fit nu too (needs master curves at several nu)")
-    p.add_argument("--fit-offset", action="store_true", help="fit a contact-point offset")
-    p.add_argument(
-        "--residuals", choices=("absolute", "relative"), default="absolute", help="default absolute"
-    )
-    p.add_argument("--max-deformation", type=float, metavar="DELTA", help="fit only up to this deformation")
-    p.add_argument(
-        "--hertz-max-deformation", type=float, metavar="DELTA", help="Hertz fit range (default all)"
-    )
-    p.add_argument("--master-curves", metavar="FILE", help="master-curve table (default: the shipped one)")
-    p.add_argument("--json", action="store_true", help="print a JSON object (SI units)")
-    p.add_argument("--plot", metavar="FILE", help="data, fit, Hertz fit and residuals (PNG, PDF, SVG)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
-    p.set_defaults(handler=_run_fit)
 
 
 # =========================================================================================== simulate
@@ -453,114 +382,10 @@ def _run_master(args) -> int:
     nu = _floats(args.nu, "--nu") if args.nu else _afm_master.DEFAULT_NU
     if not (0 < args.step <= args.max_deformation < 0.95):
         raise ValueError("need 0 < --step <= --max-deformation < 0.95")
-    deformation = np.arange(1, int(round(args.max_deformation / args.step)) + 1) * args.step
+    deformation = np.round(np.arange(1, int(round(args.max_deformation / args.step)) + 1) * args.step, 9)
     curves = _afm_master.compute(
         w, nu, deformation, args.element_size, progress=lambda text: print(text, file=sys.stderr, flush=True)
     )
     _afm_master.save(args.output, curves, force=args.force)
     print(f"wrote {args.output} (deformation up to {curves.max_deformation:g})", file=sys.stderr)
-    return 0
-
-
-# =========================================================================================== fit
-
-
-def _fit_dict(fit) -> dict:
-    r = fit.result
-    return {
-        "params": r.params,
-        "stderr": {k: (None if not math.isfinite(v) else v) for k, v in r.stderr.items()},
-        "confidence_intervals": r.confidence_intervals,
-        "rss": r.rss,
-        "n_points": r.n_points,
-        "error_scale": r.error_scale,
-        "aic": r.aic,
-        "converged": r.converged,
-        "warnings": list(r.warnings),
-    }
-
-
-def _run_fit(args) -> int:
-    import numpy as np
-
-    from ..fit import afm as fit_afm
-    from ..io import agg_figure, check_plot_suffix
-    from .common import check_outputs
-
-    radius = quantity(args, "radius", "m")
-    probe = quantity(args, "probe_radius", "m")
-    check_outputs(  # refuse before computing anything
-        {"--plot": args.plot}, args.force, inputs={"CURVE": args.data, "--master-curves": args.master_curves}
-    )
-    if args.plot is not None:
-        check_plot_suffix(args.plot, "--plot")
-    path = Path(args.data)
-    if path.suffix.lower() in INSTRUMENT_SUFFIXES:
-        data = read_instrument_file(path, radius, probe)
-    else:
-        data = read_curve_csv(path, radius, probe)
-    options = {"nu": args.nu, "w": args.w, "fit_offset": args.fit_offset, "residuals": args.residuals}
-    if probe is None:
-        curves = fit_afm.master_curves(args.master_curves)
-        model = fit_afm.fit(
-            data, fit_nu=args.fit_nu, max_deformation=args.max_deformation, curves=curves, **options
-        )
-        hertz = fit_afm.fit_hertz(data, nu=args.nu, max_deformation=args.hertz_max_deformation)
-    else:
-        if args.fit_nu:
-            raise ValueError("--fit-nu is not available with --probe-radius")
-        model = fit_afm.fit_indentation(
-            data.deformation * radius,
-            data.force,
-            radius,
-            probe,
-            sigma=data.sigma,
-            progress=lambda t: print(t, file=sys.stderr, flush=True),
-            **options,
-        )
-        hertz = None
-    if args.json:
-        out = {
-            "model": _fit_dict(model),
-            "E": model.E,
-            "w": model.w,
-            "nu": model.nu,
-            "offset": model.offset,
-            "offset_length": model.offset_length,
-            "hertz": None if hertz is None else {**_fit_dict(hertz), "E": hertz.E},
-            "inputs": {"data": str(path), "radius": radius, "probe_radius": probe, **options},
-            "description": data.description,
-        }
-        print(json.dumps(out, indent=2))
-    else:
-        print(
-            f"{data.description}; R = {radius * 1e6:g} um" + (f", probe {probe * 1e6:g} um" if probe else "")
-        )
-        print(model.result.summary())
-        if hertz is not None:
-            print(
-                f"Hertz (two plates): E = {hertz.E:.5g} Pa ± {hertz.result.stderr['E']:.3g}, "
-                f"RSS = {hertz.result.rss:.4g} (model RSS = {model.result.rss:.4g})"
-            )
-    if args.plot is not None:
-        figure = agg_figure(figsize=(6.4, 4.8), layout="constrained")
-        ax = figure.add_subplot()
-        d = np.asarray(data.deformation)
-        grid = np.linspace(0.0, float(d.max()), 200)
-        scale = 100.0 if probe is None else radius * 1e6
-        ax.plot(d * scale, data.force * 1e9, "o", ms=3, label="data")
-        ax.plot(
-            grid * scale,
-            model.predict(grid) * 1e9,
-            "-",
-            label=f"fit: E = {model.E:.4g} Pa, w = {model.w:.3g}",
-        )
-        if hertz is not None:
-            ax.plot(grid * scale, hertz.predict(grid) * 1e9, "--", label=f"Hertz: E = {hertz.E:.4g} Pa")
-        ax.set_xlabel("deformation δ [%]" if probe is None else "indentation [µm]")
-        ax.set_ylabel("force [nN]")
-        ax.grid(alpha=0.3)
-        ax.legend()
-        figure.savefig(args.plot, dpi=120)
-        print(f"wrote {args.plot}", file=sys.stderr)
     return 0

@@ -146,7 +146,7 @@ def add_fit_parser(commands) -> None:
     )
     output.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     cap.set_defaults(handler=_run_capillary)
-    from .afm import add_fit_afm_parser  # `jaxprint fit afm`
+    from .afm_fit import add_fit_afm_parser  # `jaxprint fit afm`
 
     add_fit_afm_parser(experiments)
 
