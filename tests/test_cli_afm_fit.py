@@ -46,17 +46,23 @@ def _nanite_E(nanite, file, model, weighting="none"):
     ("model", "nanite_model"), [("paraboloid", "hertz_para"), ("sneddon-sphere", "sneddon_spher")]
 )
 def test_example_curve_matches_nanite(capsys, nanite, model, nanite_model):
-    """The README's example: jaxprint's own default (contact point fitted jointly, no weighting) against
-    nanite's plain least-squares fit of the same model, ν = 0.5, R = 10 µm, whole approach: within 1 %
-    (both minimise the same sum of squares over the same points; the reader gives nanite's tip position)."""
-    status, out, err = _run(capsys, "fit", "afm", EXAMPLE, "--model", model, "--tip-radius", "10um", "--json")
-    assert status == 0, err
-    result = json.loads(out)
-    assert result["model"] == model and len(result["curves"]) == 1
-    curve = result["curves"][0]
-    assert curve["E"] == pytest.approx(_nanite_E(nanite, EXAMPLE.name, nanite_model), rel=0.01)
-    assert curve["E_stderr"] > 0 and curve["contact_point"] is not None and curve["nu"] == 0.5
-    assert curve["trustworthy"] in (True, False) and isinstance(curve["reason"], str)
+    """The README's example with jaxprint's own defaults (contact point fitted jointly from the "deviation"
+    start, nanite's contact-point weighting of 1 µm) against nanite's default fit of the same model, ν = 0.5,
+    R = 10 µm, whole approach; and with the weighting off against nanite's plain least-squares fit. Both
+    within 1 % (the same objective over the same points; the reader gives nanite's tip position; measured
+    1e-6). The two weightings differ by 5 % on this curve, so the test tells them apart."""
+    argv = ("fit", "afm", EXAMPLE, "--model", model, "--tip-radius", "10um", "--json")
+    for extra, weighting in (((), "nanite default"), (("--weight-contact-point", "0"), "none")):
+        status, out, err = _run(capsys, *argv, *extra)
+        assert status == 0, err
+        result = json.loads(out)
+        assert result["model"] == model and len(result["curves"]) == 1
+        curve = result["curves"][0]
+        assert curve["E"] == pytest.approx(_nanite_E(nanite, EXAMPLE.name, nanite_model, weighting), rel=0.01)
+        assert curve["E_stderr"] > 0 and curve["contact_point"] is not None and curve["nu"] == 0.5
+        assert isinstance(curve["trustworthy"], bool) and isinstance(curve["reason"], str)
+    default = _nanite_E(nanite, EXAMPLE.name, nanite_model, "nanite default")
+    assert abs(default / _nanite_E(nanite, EXAMPLE.name, nanite_model, "none") - 1) > 0.03
 
 
 def test_igor_and_workshop_files(capsys, nanite, tmp_path):
@@ -64,8 +70,10 @@ def test_igor_and_workshop_files(capsys, nanite, tmp_path):
                             "--tip-radius", "10um", "--json")  # fmt: skip
     assert status == 0, err
     E = json.loads(out)["curves"][0]["E"]
-    # a drifting baseline: the joint fit (contact point, baseline free) still lands within 3 % of nanite's
-    assert E == pytest.approx(_nanite_E(nanite, "fmt-igor-fd_U3_3_p10004.ibw", "hertz_para"), rel=0.03)
+    # a drifting baseline: the joint fit (contact point, baseline free) lands within 1 % of nanite's default
+    # fit (measured 0.14 %: the approach/retract split differs by 5 points)
+    igor = _nanite_E(nanite, "fmt-igor-fd_U3_3_p10004.ibw", "hertz_para", "nanite default")
+    assert E == pytest.approx(igor, rel=0.01)
     workshop = DATA / "fmt-afm-workshop-fd_single_2021-10-22_14.16.csv"
     status, _, err = _run(capsys, "fit", "afm", workshop, "--model", "paraboloid", "--tip-radius", "10um")
     assert status == 2 and "--spring-constant" in err and len(err.strip().splitlines()) == 1

@@ -34,6 +34,10 @@ HALFSPACE = {
     "pyramid4": "pyramid4",
 }
 CELL_MODELS = ("compression", "indentation")
+#: nanite's library default weight_cp: the residuals within 1 µm of the contact point count less, so that the
+#: contact region (adhesion, surface brush, roughness) does not set E; on the real test curves E changes by
+#: 3-5 % (JPK, Igor) to 19 % (a noisy AFM Workshop curve) against plain least squares (docs/afm.md)
+DEFAULT_WEIGHT_CONTACT_POINT = "1um"
 MODELS = (*HALFSPACE, *CELL_MODELS)
 ROUND_TIPS = ("paraboloid", "sneddon-sphere")
 #: the default Poisson ratio: 0.5 (incompressible) for the half-space models, as AFM tools assume; the cell
@@ -118,6 +122,13 @@ def add_fit_afm_parser(experiments) -> None:
         "--fixed-contact-point",
         action="store_true",
         help="keep the estimated contact point instead of fitting it (the default fits it jointly)",
+    )
+    reading.add_argument(
+        "--weight-contact-point",
+        metavar="LENGTH",
+        default=DEFAULT_WEIGHT_CONTACT_POINT,
+        help="half-space models: weight residuals by min(|z - z_c|/LENGTH, 1) near the contact point, as "
+        f"nanite does (default {DEFAULT_WEIGHT_CONTACT_POINT}, nanite's; 0: plain least squares)",
     )
     reading.add_argument("--tilt", action="store_true", help="remove a tilted (linear) baseline")
     reading.add_argument("--smooth", type=int, metavar="N", help="Savitzky-Golay smoothing over N points")
@@ -232,6 +243,11 @@ class _Job:
         self.sensitivity = _quantity(args, "sensitivity", "m/V")
         self.max_indentation = _quantity(args, "max_indentation", "m")
         self.max_force = _quantity(args, "max_force", "N")
+        self.weight_contact_point = _quantity(args, "weight_contact_point", "m", positive=False)
+        if self.weight_contact_point < 0:
+            raise ValueError(
+                f"--weight-contact-point: {args.weight_contact_point!r} is negative; valid: a length >= 0 (0: off)"
+            )
         if family == "halfspace":
             if self.model in ROUND_TIPS and self.tip_radius is None:
                 raise ValueError(f"--model {self.model} needs --tip-radius (e.g. 5um)")
@@ -328,6 +344,7 @@ def _halfspace_fits(curves, job: _Job, args) -> list[dict]:
         "fit_contact_point": not args.fixed_contact_point,
         "max_indentation": job.max_indentation,
         "max_force": job.max_force,
+        "weight_contact_point": job.weight_contact_point or None,
     }
     rows = []
     if len(prepared) == 1:
@@ -701,6 +718,7 @@ def run(args) -> int:
         "fit_contact_point": not args.fixed_contact_point,
         "max_indentation": job.max_indentation,
         "max_force": job.max_force,
+        "weight_contact_point": job.weight_contact_point if job.family == "halfspace" else None,
     }
     if cell_data is not None:
         if job.model == "indentation":
