@@ -58,6 +58,7 @@ from typing import Literal, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
 
 from .._numerics import check_value, is_concrete
 
@@ -157,7 +158,7 @@ def _paraboloid_kernel(indentation, tip_radius):
     return (4.0 / 3.0) * jnp.sqrt(tip_radius) * _power(indentation, 1.5)
 
 
-def paraboloid(indentation, E, *, tip_radius, nu=0.5) -> jax.Array:
+def paraboloid(indentation: Float[ArrayLike, " *shape"], E, *, tip_radius, nu=0.5) -> Float[Array, " *shape"]:
     """Hertz force [N] of a rigid paraboloid pressed into an elastic half-space: F = 4/3 E/(1 − ν²) √R δ^(3/2).
 
     Sneddon (1965) eq. 6.9 (with the paraboloid ρ² = 4kz, R = 2k); Landau & Lifshitz, Theory of Elasticity
@@ -212,7 +213,9 @@ def _sneddon_sphere_kernel(indentation, tip_radius):
     return jnp.where(positive, tip_radius**2 * (u * t * t + _u_minus_tanh(u)), 0.0)
 
 
-def sneddon_sphere_contact_radius(indentation, tip_radius) -> jax.Array:
+def sneddon_sphere_contact_radius(
+    indentation: Float[ArrayLike, " *shape"], tip_radius
+) -> Float[Array, " *shape"]:
     """Contact radius a [m] of a rigid sphere of radius R indenting a half-space by δ: the root of
     δ = a/2 · ln((R + a)/(R − a)) (Sneddon 1965 eq. 6.13), 0 for δ <= 0; a < R for every finite δ."""
     R = _radius("sneddon_sphere_contact_radius", tip_radius)
@@ -220,7 +223,9 @@ def sneddon_sphere_contact_radius(indentation, tip_radius) -> jax.Array:
     return jnp.where(positive, R * jnp.tanh(u), 0.0)
 
 
-def sneddon_sphere_indentation(contact_radius, tip_radius) -> jax.Array:
+def sneddon_sphere_indentation(
+    contact_radius: Float[ArrayLike, " *shape"], tip_radius
+) -> Float[Array, " *shape"]:
     """Indentation δ = a/2 · ln((R + a)/(R − a)) [m] of a rigid sphere at contact radius a in [0, R)
     (Sneddon 1965 eq. 6.13); the inverse of :func:`sneddon_sphere_contact_radius`."""
     owner = "sneddon_sphere_indentation"
@@ -231,7 +236,9 @@ def sneddon_sphere_indentation(contact_radius, tip_radius) -> jax.Array:
     return a * jnp.arctanh(a / R)
 
 
-def sneddon_sphere(indentation, E, *, tip_radius, nu=0.5) -> jax.Array:
+def sneddon_sphere(
+    indentation: Float[ArrayLike, " *shape"], E, *, tip_radius, nu=0.5
+) -> Float[Array, " *shape"]:
     """Force [N] of a rigid sphere of radius R indenting an elastic half-space, exact (Sneddon 1965 eqs. 6.13,
     6.15; nanite ``sneddon_spher``):
 
@@ -254,7 +261,7 @@ def _cone_kernel(indentation, half_angle):
     return (2.0 / math.pi) * jnp.tan(half_angle) * _power(indentation, 2.0)
 
 
-def cone(indentation, E, *, half_angle, nu=0.5) -> jax.Array:
+def cone(indentation: Float[ArrayLike, " *shape"], E, *, half_angle, nu=0.5) -> Float[Array, " *shape"]:
     """Force [N] of a rigid cone of half opening angle α indenting an elastic half-space:
     F = 2/π E/(1 − ν²) tan α δ² (Love 1939; Sneddon 1965 eq. 6.4; nanite ``hertz_cone``).
 
@@ -271,7 +278,7 @@ def _pyramid4_kernel(indentation, half_angle):
     return jnp.tan(half_angle) / math.sqrt(2.0) * _power(indentation, 2.0)
 
 
-def pyramid4(indentation, E, *, half_angle, nu=0.5) -> jax.Array:
+def pyramid4(indentation: Float[ArrayLike, " *shape"], E, *, half_angle, nu=0.5) -> Float[Array, " *shape"]:
     """Force [N] of a rigid regular four-sided pyramid indenting an elastic half-space:
     F = E/(1 − ν²) tan α/√2 · δ² (Bilodeau 1992, in the form of the JPK data-processing software; see the module
     notes for the 0.7453 variant).
@@ -289,7 +296,7 @@ def _pyramid3_kernel(indentation, half_angle):
     return PYRAMID3_CONSTANT * jnp.tan(half_angle) * _power(indentation, 2.0)
 
 
-def pyramid3(indentation, E, *, half_angle, nu=0.5) -> jax.Array:
+def pyramid3(indentation: Float[ArrayLike, " *shape"], E, *, half_angle, nu=0.5) -> Float[Array, " *shape"]:
     """Force [N] of a rigid regular three-sided pyramid indenting an elastic half-space:
     F = 0.8887 E/(1 − ν²) tan α δ² (Bilodeau 1992 via the JPK application note; nanite ``hertz_pyr3s``).
 
@@ -420,7 +427,9 @@ def check_model_arguments(
     return entry
 
 
-def indentation_force(model: str, indentation, E, *, nu=0.5, tip_radius=None, half_angle=None) -> jax.Array:
+def indentation_force(
+    model: str, indentation: Float[ArrayLike, " *shape"], E, *, nu=0.5, tip_radius=None, half_angle=None
+) -> Float[Array, " *shape"]:
     """Force [N] of the half-space model ``model`` (a key of :data:`MODELS`: ``"paraboloid"``,
     ``"sneddon_sphere"``, ``"cone"``, ``"pyramid4"``, ``"pyramid3"``) at indentation δ [m] (any shape; F = 0 for
     δ <= 0), Young's modulus E [Pa] and Poisson ratio ν; the round tips take ``tip_radius`` [m], the sharp ones

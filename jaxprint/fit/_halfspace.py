@@ -61,6 +61,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Float
 
 from .._afm import halfspace as _models
 from .._numerics import check_value, warn_if_float32
@@ -660,8 +661,8 @@ class IndentationFit:
 
 
 def fit_indentation_curve(
-    tip_position,
-    force,
+    tip_position: Float[ArrayLike, " n"],
+    force: Float[ArrayLike, " n"],
     *,
     model: str = "paraboloid",
     tip_radius: float | None = None,
