@@ -24,6 +24,7 @@ import math
 import sys
 from pathlib import Path
 
+from .afm import quantity as _quantity
 from .common import check_outputs
 
 HALFSPACE = {
@@ -169,21 +170,6 @@ def add_fit_afm_parser(experiments) -> None:
 
 
 # =========================================================================================== options
-
-
-def _quantity(args, name: str, unit: str, *, positive: bool = True):
-    from ..units import parse_quantity
-
-    value = getattr(args, name)
-    if value is None:
-        return None
-    option = "--" + name.replace("_", "-")
-    parsed = parse_quantity(value, unit, option)
-    if positive and not parsed > 0:
-        raise ValueError(
-            f"{option}: {value!r} = {parsed:g} {unit} is outside the valid range (0, inf) {unit}"
-        )
-    return parsed
 
 
 def _choose_model(args) -> str:
