@@ -1,5 +1,5 @@
-"""Files in and out: measured viscosity tables and capillary pressure–flow data (CSV), radial profile tables
-(CSV) and figures.
+"""Files in and out: measured flow curves (viscosity or shear stress against shear rate) and capillary
+pressure–flow data (CSV), radial profile tables (CSV) and figures.
 
 Everything returned or written is in SI units. Writers never overwrite an existing file unless asked to.
 """
@@ -21,6 +21,8 @@ from .units import parse_quantity
 
 __all__ = [
     "read_table_rows",
+    "FlowCurveTable",
+    "read_flow_curve_csv",
     "read_viscosity_csv",
     "CapillaryTable",
     "read_capillary_csv",
@@ -33,6 +35,7 @@ __all__ = [
 #: Recognised column names (compared after lower-casing and turning spaces and hyphens into "_").
 SHEAR_RATE_NAMES = ("shear_rate", "gamma_dot", "rate", "shearrate", "γ̇")
 VISCOSITY_NAMES = ("viscosity", "eta", "η", "shear_viscosity", "dynamic_viscosity")
+STRESS_NAMES = ("shear_stress", "stress", "tau", "τ")
 
 _HEADER_CELL = re.compile(r"^(?P<name>[^\[(]*?)\s*(?:[\[(](?P<unit>.*)[\])])?$")
 _DELIMITERS = (",", ";", "\t")
@@ -63,15 +66,199 @@ def find_column(names: list[str], accepted: tuple[str, ...], what: str, where: s
     return hits[0]
 
 
+@dataclasses.dataclass(frozen=True)
+class FlowCurveTable:
+    """A measured flow curve read from a CSV file (SI units; one entry per data row, in the file's order).
+
+    ``viscosity`` [Pa s] is the file's viscosity column, or η = σ/γ̇ of its shear-stress column (``given`` says
+    which: ``"viscosity"`` or ``"shear_stress"``); ``sigma`` is the standard deviation of each viscosity
+    [Pa s] (``None`` without a sigma column). ``columns`` maps each key found (``shear_rate``, ``viscosity``
+    or ``shear_stress``, ``sigma``) to its header cell as written; ``lines`` are the data rows' line numbers.
+    """
+
+    path: Path
+    shear_rate: np.ndarray
+    viscosity: np.ndarray
+    sigma: np.ndarray | None
+    given: str
+    columns: dict
+    lines: tuple
+
+    @property
+    def size(self) -> int:
+        return int(self.shear_rate.size)
+
+
+#: column key -> (SI unit as pint spells it, what it is, example unit for messages)
+_FLOW_CURVE_UNITS = {
+    "shear_rate": ("1/s", "shear rate", "1/min"),
+    "viscosity": ("Pa*s", "viscosity", "mPa s"),
+    "shear_stress": ("Pa", "shear stress", "kPa"),
+}
+
+
+def column_factor(
+    unit: str | None,
+    si_unit: str,
+    where: str,
+    column: str,
+    what: str | None = None,
+    example: str | None = None,
+) -> float:
+    """The factor that converts a column in ``unit`` (the text in a header's brackets) to ``si_unit``.
+
+    No unit (``None``, ``""``) and, for a dimensionless column (``si_unit = ""``), ``"-"`` or ``"1"`` mean SI;
+    ``"%"`` is 0.01 for a dimensionless column. Anything else goes through pint (:func:`jaxprint.units.
+    parse_quantity`). Raises ValueError naming the place ``where`` (file and line), the column, the unit and
+    what was expected (``what``, e.g. "viscosity"; ``example``, e.g. "mPa s")."""
+    if unit is None or not unit.strip():
+        return 1.0
+    unit = unit.strip()
+    if si_unit == "" and unit in ("-", "1"):
+        return 1.0
+    if unit == "%":
+        if si_unit != "":
+            raise ValueError(f"{where}, column {column!r}: '%' is not a unit of {what or si_unit}")
+        return 0.01
+    try:
+        return parse_quantity(f"1 {unit}", si_unit, "unit")
+    except ValueError:
+        expected = f" (expected {si_unit or 'a ratio'} or a multiple" + (
+            f", e.g. {example})" if example else ")"
+        )
+        raise ValueError(
+            f"{where}, column {column!r}: unit {unit!r} is not a unit of {what or si_unit or 'ratio'}{expected}"
+        ) from None
+
+
+def _unit_factor(unit: str | None, key: str, where: str, cell: str) -> float:
+    si_unit, what, example = _FLOW_CURVE_UNITS[key]
+    return column_factor(unit, si_unit, where, cell, what, example)
+
+
+def read_flow_curve_csv(path, *, sigma: bool = True) -> FlowCurveTable:
+    """Read a measured flow curve (a rotational-rheometer sweep) from a CSV file, in SI units.
+
+    The header row names a shear-rate column (``shear_rate``, ``shear rate``, ``gamma_dot`` or ``rate``) and a
+    viscosity column (``viscosity``, ``eta``) or a shear-stress column (``shear_stress``, ``stress``, ``tau``;
+    then η = σ/γ̇), case-insensitively, with units in brackets or parentheses, e.g.
+    ``shear rate [1/s], viscosity [mPa s]`` or ``shear rate (1/s); shear stress (Pa)``, converted with
+    :func:`jaxprint.units.parse_quantity`; a column without a unit is in SI (1/s, Pa s, Pa). With both a
+    viscosity and a stress column the viscosity is used. Optional: a ``sigma`` column, the standard deviation
+    of each viscosity — or of each stress, if its unit is one of stress or it has no unit and the file gives
+    stresses — (``sigma=False``: ignored). Other columns are ignored.
+
+    Cells are separated by commas, semicolons or tabs (whichever the header uses); in a file separated by
+    semicolons or tabs a decimal comma is accepted (``1,5`` = 1.5). Blank lines and lines starting with ``#``
+    are skipped. Rows keep the file's order; repeated shear rates are allowed.
+
+    Raises:
+        ValueError: naming the file, line and column, for a missing header or column, a unit of the wrong
+            kind, a missing or non-numeric cell, more cells than the header has, a non-positive or non-finite
+            value, or fewer than 2 data rows.
+        OSError: if the file cannot be read.
+    """
+    path = Path(path)
+    where, header, rows, delimiter = _read_rows(path)
+    example = "'shear rate [1/s], viscosity [Pa s]' or 'shear rate [1/s], shear stress [Pa]'"
+    if all(is_number(cell) for cell in header):
+        raise ValueError(f"{where}: no header row; the first line must name the columns, e.g. {example}")
+    split = [split_header_cell(cell) for cell in header]
+    names = [name for name, _ in split]
+    rate_index = find_column(names, SHEAR_RATE_NAMES, "shear-rate", where, header)
+    viscosity_index = _optional_column(names, VISCOSITY_NAMES, "viscosity", where, header)
+    stress_index = _optional_column(names, STRESS_NAMES, "shear-stress", where, header)
+    if viscosity_index is None and stress_index is None:
+        raise ValueError(
+            f"{where}: no viscosity column (nor a shear-stress column); the header has {header}, expected a "
+            f"column named {' / '.join(VISCOSITY_NAMES[:3])} or {' / '.join(STRESS_NAMES[:3])} "
+            f"(case-insensitive, optional unit), e.g. {example}"
+        )
+    given = "viscosity" if viscosity_index is not None else "shear_stress"
+    index = {"shear_rate": rate_index, given: viscosity_index if given == "viscosity" else stress_index}
+    factors = {key: _unit_factor(split[i][1], key, where, header[i]) for key, i in index.items()}
+    sigma_index = _optional_column(names, SIGMA_NAMES, "sigma", where, header) if sigma else None
+    sigma_per_stress = given == "shear_stress"  # sigma of a stress: divided by the shear rate as well
+    if sigma_index is not None:
+        index["sigma"] = sigma_index
+        unit = split[sigma_index][1]
+        if unit is None:
+            factors["sigma"] = factors[given]
+        else:
+            try:
+                factors["sigma"] = _unit_factor(unit, "viscosity", where, header[sigma_index])
+                sigma_per_stress = False
+            except ValueError:
+                try:
+                    factors["sigma"] = _unit_factor(unit, "shear_stress", where, header[sigma_index])
+                    sigma_per_stress = True
+                except ValueError:
+                    raise ValueError(
+                        f"{where}, column {header[sigma_index]!r}: unit {unit!r} is neither a unit of viscosity "
+                        f"nor one of shear stress (the standard deviation of column {header[index[given]]!r}, "
+                        "e.g. mPa s or Pa)"
+                    ) from None
+
+    decimal_comma = delimiter != ","
+    values: dict[str, list[float]] = {key: [] for key in index}
+    row_lines: list[int] = []
+    for number, row in rows:
+        extra = [cell for cell in row[len(header) :] if cell]
+        if extra:
+            hint = (
+                "; a decimal comma in a comma-separated file? separate the cells by ';' or tabs to use decimal "
+                "commas"
+                if delimiter == ","
+                else ""
+            )
+            raise ValueError(
+                f"{path}: line {number}: {len(row)} cells, but the header ({where}) has {len(header)}{hint}"
+            )
+        for key, i in index.items():
+            here = f"{path}: line {number}, column {header[i]!r}"
+            if i >= len(row) or not row[i]:
+                raise ValueError(
+                    f"{here}: missing value (the row has {len(row)} cells, the header {len(header)})"
+                )
+            cell = row[i]
+            value = parse_number(cell, decimal_comma)
+            if value is None:
+                raise ValueError(f"{here}: {cell!r} is not a number")
+            value *= factors[key]
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{here}: {cell!r} must be a finite number > 0")
+            values[key].append(value)
+        row_lines.append(number)
+    if len(row_lines) < 2:
+        raise ValueError(f"{path}: need at least 2 data rows below the header, got {len(row_lines)}")
+
+    arrays = {key: np.asarray(v, dtype=np.float64) for key, v in values.items()}
+    shear_rate = arrays["shear_rate"]
+    viscosity = arrays["viscosity"] if given == "viscosity" else arrays["shear_stress"] / shear_rate
+    deviation = arrays.get("sigma")
+    if deviation is not None and sigma_per_stress:
+        deviation = deviation / shear_rate
+    return FlowCurveTable(
+        path=path,
+        shear_rate=shear_rate,
+        viscosity=viscosity,
+        sigma=deviation,
+        given=given,
+        columns={key: header[i] for key, i in index.items()},
+        lines=tuple(row_lines),
+    )
+
+
 def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
     """Read measured viscosities η_i(γ̇_i) from a CSV file, sorted by shear rate, in SI units.
 
     The file needs a header row naming a shear-rate column (``shear_rate``, ``shear rate``, ``gamma_dot`` or
-    ``rate``; in 1/s) and a viscosity column (``viscosity`` or ``eta``; in Pa s), case-insensitively; other
-    columns are ignored. A header cell may carry a unit in brackets, e.g. ``viscosity [mPa s]`` or
-    ``shear rate (1/min)``, converted with :func:`jaxprint.units.parse_quantity`. Cells are separated by
-    commas, semicolons or tabs (whichever the header uses); blank lines and lines starting with ``#`` are
-    skipped.
+    ``rate``; in 1/s) and a viscosity column (``viscosity`` or ``eta``; in Pa s) or a shear-stress column
+    (``shear_stress``, ``stress``, ``tau``; in Pa; then η = σ/γ̇), case-insensitively; other columns are
+    ignored. A header cell may carry a unit in brackets, e.g. ``viscosity [mPa s]`` or ``shear rate (1/min)``,
+    converted with :func:`jaxprint.units.parse_quantity`. Cells are separated by commas, semicolons or tabs
+    (whichever the header uses; with semicolons or tabs decimal commas are accepted); blank lines and lines
+    starting with ``#`` are skipped. The reading is :func:`read_flow_curve_csv`'s.
 
     Returns:
         (shear_rate [1/s], viscosity [Pa s]) as float64 arrays, in increasing shear rate.
@@ -81,63 +268,15 @@ def read_viscosity_csv(path) -> tuple[np.ndarray, np.ndarray]:
             a non-positive or non-finite value, a repeated shear rate, or fewer than 2 data rows.
         OSError: if the file cannot be read.
     """
-    path = Path(path)
-    where, header, rows = read_table_rows(path)
-    if all(is_number(cell) for cell in header):
-        raise ValueError(
-            f"{where}: no header row; the first line must name the columns, e.g. "
-            "'shear_rate [1/s], viscosity [Pa s]'"
-        )
-    split = [split_header_cell(cell) for cell in header]
-    names = [name for name, _ in split]
-    columns = {
-        "shear_rate": (find_column(names, SHEAR_RATE_NAMES, "shear-rate", where, header), "1/s"),
-        "viscosity": (find_column(names, VISCOSITY_NAMES, "viscosity", where, header), "Pa*s"),
-    }
-    factors = {}
-    for key, (index, si_unit) in columns.items():
-        unit = split[index][1]
-        if unit is None:
-            factors[key] = 1.0
-            continue
-        try:
-            factors[key] = parse_quantity(f"1 {unit}", si_unit, "unit")
-        except ValueError:
-            raise ValueError(
-                f"{where}, column {header[index]!r}: unit {unit!r} is not a unit of {key.replace('_', ' ')} "
-                f"(expected {si_unit} or a multiple, e.g. {'1/min' if key == 'shear_rate' else 'mPa s'})"
-            ) from None
-
-    values: dict[str, list[float]] = {key: [] for key in columns}
-    row_lines: list[int] = []
-    for number, row in rows:
-        for key, (index, _) in columns.items():
-            here = f"{path}: line {number}, column {header[index]!r}"
-            if index >= len(row) or not row[index]:
-                raise ValueError(
-                    f"{here}: missing value (the row has {len(row)} cells, the header {len(header)})"
-                )
-            cell = row[index]
-            if not is_number(cell):
-                raise ValueError(f"{here}: {cell!r} is not a number")
-            value = float(cell) * factors[key]
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{here}: {cell!r} must be a finite number > 0")
-            values[key].append(value)
-        row_lines.append(number)
-    if len(row_lines) < 2:
-        raise ValueError(f"{path}: need at least 2 data rows below the header, got {len(row_lines)}")
-
-    shear_rate = np.asarray(values["shear_rate"], dtype=np.float64)
-    viscosity = np.asarray(values["viscosity"], dtype=np.float64)
-    order = np.argsort(shear_rate, kind="stable")
-    shear_rate, viscosity = shear_rate[order], viscosity[order]
+    table = read_flow_curve_csv(path, sigma=False)
+    order = np.argsort(table.shear_rate, kind="stable")
+    shear_rate, viscosity = table.shear_rate[order], table.viscosity[order]
     repeated = np.flatnonzero(np.diff(shear_rate) == 0)
     if repeated.size:
         i = repeated[0]
-        first, second = sorted((row_lines[order[i]], row_lines[order[i + 1]]))
+        first, second = sorted((table.lines[order[i]], table.lines[order[i + 1]]))
         raise ValueError(
-            f"{path}: lines {first} and {second}: the shear rate {shear_rate[i]:g} 1/s appears twice "
+            f"{table.path}: lines {first} and {second}: the shear rate {shear_rate[i]:g} 1/s appears twice "
             "(average repeated measurements first)"
         )
     return shear_rate, viscosity
@@ -148,11 +287,16 @@ def read_table_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]]]:
 
     Blank lines and lines starting with ``#`` are skipped; the delimiter is whichever of comma, semicolon or tab
     the header uses; ``where`` is ``"<path>: line <n>"`` of the header, for error messages. Shared by every CSV
-    reader (viscosity, capillary and AFM curves).
+    reader (flow curves, capillary and AFM curves).
 
     Raises:
         ValueError: if the file has no non-comment line, or is not UTF-8 text (naming the line and column).
     """
+    return _read_rows(path)[:3]
+
+
+def _read_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]], str]:
+    """:func:`read_table_rows` and the delimiter it found."""
     path = Path(path)
     data = path.read_bytes()
     try:
@@ -179,6 +323,7 @@ def read_table_rows(path) -> tuple[str, list[str], list[tuple[int, list[str]]]]:
         f"{path}: line {header_line}",
         cells(header_text),
         [(number, cells(text)) for number, text in lines[1:]],
+        delimiter,
     )
 
 
@@ -188,6 +333,18 @@ def is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def parse_number(text: str, decimal_comma: bool = False) -> float | None:
+    """The number in a table cell, or ``None`` if it is not one. With ``decimal_comma``, a cell with one comma
+    and no point is read with the comma as the decimal separator (``"1,5"`` -> 1.5; ``"1.000,5"`` is not a
+    number): what spreadsheets in many locales write into files separated by semicolons or tabs."""
+    if decimal_comma and text.count(",") == 1 and "." not in text:
+        text = text.replace(",", ".")
+    try:
+        return float(text)
+    except ValueError:
+        return None
 
 
 # ------------------------------------------------------------------------------------------ capillary data

@@ -85,13 +85,6 @@ TIME_NAMES = ("time", "t")
 #: Columns of the cell-compression CSV read by ``jaxprint.cli.afm.read_curve_csv`` (``jaxprint fit afm``).
 COMPRESSION_NAMES = ("deformation", "strain", "delta", "indentation", "gap", "plate_distance", "separation")
 
-#: Units of the CSV columns that need no pint (factors to SI); anything else goes through parse_quantity.
-_FAST_UNITS = {
-    "N": {"N": 1.0, "mN": 1e-3, "uN": 1e-6, "µN": 1e-6, "μN": 1e-6, "nN": 1e-9, "pN": 1e-12},
-    "m": {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6, "μm": 1e-6, "nm": 1e-9, "pm": 1e-12},
-    "s": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "μs": 1e-6},
-}
-
 
 class ForceCurve(NamedTuple):
     """One AFM force–distance curve in SI units (all arrays have the same length ``n``).
@@ -418,18 +411,9 @@ def _map_segments(path: Path, index: int, raw: np.ndarray, tip: np.ndarray, moda
 
 
 def _unit_factor(unit: str | None, si_unit: str, where: str, column: str) -> float:
-    if unit is None or unit.strip() == "":
-        return 1.0
-    unit = unit.strip()
-    fast = _FAST_UNITS.get(si_unit, {})
-    if unit in fast:
-        return fast[unit]
-    from ..units import parse_quantity
+    from ..io import column_factor
 
-    try:
-        return parse_quantity(f"1 {unit}", si_unit, "unit")
-    except ValueError:
-        raise ValueError(f"{where}, column {column!r}: {unit!r} is not a unit of {si_unit}") from None
+    return column_factor(unit, si_unit, where, column)
 
 
 def read_force_csv(path, *, spring_constant: float | None = None) -> ForceCurve:

@@ -33,20 +33,9 @@ SIGMA_NAMES = ("sigma", "force_sigma", "uncertainty", "error")
 
 
 def _unit_factor(unit: str | None, si_unit: str, where: str, column: str) -> float:
-    from ..units import parse_quantity
+    from ..io import column_factor
 
-    if unit is None or unit.strip() in ("", "-", "1"):
-        return 1.0
-    if unit.strip() == "%":
-        if si_unit != "":
-            raise ValueError(f"{where}, column {column!r}: '%' is not a unit of {si_unit}")
-        return 0.01
-    try:
-        return parse_quantity(f"1 {unit}", si_unit, "unit")
-    except ValueError:
-        raise ValueError(
-            f"{where}, column {column!r}: unit {unit!r} is not a unit of {si_unit or 'ratio'}"
-        ) from None
+    return column_factor(unit, si_unit, where, column)
 
 
 def read_curve_csv(path, radius: float, probe_radius: float | None = None):

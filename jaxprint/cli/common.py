@@ -1,4 +1,6 @@
-"""What the ``jaxprint`` commands share: job files, option groups, entries with their source, SI resolution.
+"""What the ``jaxprint`` commands share: job files, option groups, entries with their source, SI resolution, and
+the reports of the ink fits (``jaxprint fit capillary`` and ``jaxprint fit rotational``: parameter table, JSON
+object, model ranking).
 
 Light at import (standard library only; units and rheology are imported where they are used), so that
 ``jaxprint --help`` does not load JAX.
@@ -8,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import re
 import tomllib
@@ -37,6 +40,19 @@ __all__ = [
     "resolve",
     "check_outputs",
     "message",
+    "PARAMETER_UNITS",
+    "PARAMETER_MEANINGS",
+    "CRITERION",
+    "CRITERION_LABEL",
+    "finite",
+    "json_ready",
+    "corner_shear_rate",
+    "fit_statistics",
+    "parameter_table",
+    "goodness_of_fit",
+    "ranking_table",
+    "recommended",
+    "optimiser_outcome",
 ]
 
 PROG = "jaxprint"
@@ -403,3 +419,227 @@ def message(error: Exception) -> str:
     if isinstance(error, OSError) and error.strerror and error.filename and len(error.args) == 2:
         return f"{error.filename}: {error.strerror}"
     return _NUMPY_SCALAR.sub(r"\1", str(error))  # "np.float64(8e-05)" (a repr in a message) -> "8e-05"
+
+
+# =========================================================================================== ink-fit reports
+
+#: SI unit of each fitted ink parameter, as printed ("-": dimensionless; the power-law m is in Pa s^n)
+PARAMETER_UNITS = {
+    "eta": "Pa s",
+    "m": "Pa s^n",
+    "n": "-",
+    "eta0": "Pa s",
+    "K": "s",
+    "alpha": "-",
+    "a1": "-",
+    "a2": "-",
+    "bagley_e": "-",
+}
+#: what each parameter is, for the table (thesis (2.9)-(2.12); bagley_e in needle radii)
+PARAMETER_MEANINGS = {
+    "eta": "viscosity",
+    "m": "consistency",
+    "n": "flow index",
+    "eta0": "zero-shear viscosity",
+    "K": "time constant (1/K: corner shear rate)",
+    "alpha": "shear-thinning exponent",
+    "a1": "transition sharpness",
+    "a2": "shear-thinning exponent",
+    "bagley_e": "Bagley end correction (radii)",
+}
+#: the information criterion that ranks models (``--compare``)
+CRITERION = "aicc"
+CRITERION_LABEL = {"aic": "AIC", "aicc": "AICc", "bic": "BIC"}
+
+
+def finite(value):
+    """``value`` as a float, or ``None`` for ``None``, infinities and NaN (JSON has no infinity)."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def json_ready(value):
+    """Dicts, lists and tuples of floats with the non-finite numbers replaced by ``None``."""
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_ready(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return finite(value)
+    return value
+
+
+def corner_shear_rate(fit):
+    """The derived corner shear rate 1/K of a Cross or Carreau–Yasuda fit: value, stderr, interval (``None``
+    for a model without K)."""
+    if "K" not in fit.params:
+        return None
+    k, se = fit.params["K"], fit.stderr["K"]
+    lo, hi = fit.confidence_intervals["K"]
+    interval = (1.0 / hi if hi else 0.0, 1.0 / lo if lo else None)  # 1/K is decreasing in K
+    return {"value": 1.0 / k, "stderr": se / k**2, "confidence_interval": interval, "unit": "1/s"}
+
+
+def fit_statistics(fit, extra: dict | None = None) -> dict:
+    """The JSON object of one ink fit (a ``FitResultView`` with ``model`` and ``residuals_kind``; SI units,
+    ``null`` for infinite or undefined numbers); ``extra`` entries go in before ``warnings``."""
+    import numpy as np
+
+    result = fit.result
+    names = list(result.names)
+    return {
+        "model": fit.model,
+        "residuals": fit.residuals_kind,
+        "params": {n: finite(fit.params[n]) for n in names},
+        "stderr": {n: finite(fit.stderr[n]) for n in names},
+        "confidence_intervals": {n: [finite(v) for v in fit.confidence_intervals[n]] for n in names},
+        "confidence_level": result.confidence_level,
+        "profile_intervals": {n: [finite(v) for v in iv] for n, iv in result.profile_intervals.items()},
+        "units": {n: PARAMETER_UNITS.get(n, "") for n in names},
+        "correlation": {
+            "names": names,
+            "matrix": [[finite(v) for v in row] for row in np.asarray(result.correlation)],
+        },
+        "derived": {"corner_shear_rate": json_ready(corner_shear_rate(fit))} if "K" in fit.params else {},
+        "n_points": result.n_points,
+        "dof": result.dof,
+        "rss": finite(result.rss),
+        "residual_scale": finite(result.error_scale),
+        "aic": finite(result.aic),
+        "aicc": finite(result.aicc),
+        "bic": finite(result.bic),
+        "converged": result.converged,
+        "iterations": result.iterations,
+        **(extra or {}),
+        "warnings": list(fit.warnings),
+    }
+
+
+def _bound(value, digits: int = 5) -> str:
+    return "inf" if value is None else f"{value:.{digits}g}"
+
+
+def _criterion(value) -> str:
+    """An information criterion with 2 decimals ('inf' where AICc is undefined: N <= k + 1)."""
+    return f"{value:.2f}" if math.isfinite(value) else "inf"
+
+
+def parameter_table(fit) -> list[str]:
+    """The lines of an ink fit's parameter table: value, standard error, confidence interval (profile or
+    Wald), unit and meaning of each parameter, and the derived corner shear rate 1/K."""
+    result = fit.result
+    pct = f"{100 * result.confidence_level:g} %"
+    rows = []
+    for n in result.names:
+        lo, hi = fit.confidence_intervals[n]
+        how = " (profile)" if n in result.profile_intervals else ""
+        rows.append(
+            (
+                n,
+                f"{fit.params[n]:.6g}",
+                f"{fit.stderr[n]:.3g}",
+                f"[{_bound(lo)}, {_bound(hi)}]{how}",
+                PARAMETER_UNITS.get(n, ""),
+                PARAMETER_MEANINGS.get(n, ""),
+            )
+        )
+    corner = corner_shear_rate(fit)
+    if corner is not None:
+        lo, hi = corner["confidence_interval"]
+        rows.append(
+            (
+                "1/K",
+                f"{corner['value']:.6g}",
+                f"{corner['stderr']:.3g}",
+                f"[{_bound(lo)}, {_bound(hi)}]",
+                "1/s",
+                "corner shear rate (derived)",
+            )
+        )
+    head = ("parameter", "value", "std. error", f"{pct} confidence interval", "unit", "")
+    widths = [max(len(row[i]) for row in (head, *rows)) for i in range(5)]
+    lines = []
+    for row in (head, *rows):
+        cells = [row[0].ljust(widths[0]), row[1].rjust(widths[1]), row[2].rjust(widths[2])]
+        cells += [row[3].ljust(widths[3]), row[4].ljust(widths[4]), row[5]]
+        lines.append("  ".join(cells).rstrip())
+    return lines
+
+
+def goodness_of_fit(fit, measured: str) -> list[str]:
+    """The goodness-of-fit and optimiser lines of an ink fit; ``measured`` names the fitted quantity in the
+    residual scale of log residuals ("about 2.5 % scatter of Q")."""
+    result = fit.result
+    scale = result.error_scale
+    scale_text = (
+        f"{scale:.3g} (about {100 * scale:.2g} % scatter of {measured})"
+        if fit.residuals_kind == "log"
+        else f"{scale:.3g}"
+    )
+    if "sigma" in fit.data:
+        scale_text = f"{scale:g} (known sigma; chi^2 = RSS = {result.rss:.4g})"
+    return [
+        f"goodness of fit: N = {result.n_points}, dof = {result.dof}, residual scale = {scale_text}",
+        f"                 RSS = {result.rss:.4g}, AIC = {result.aic:.2f}, AICc = {_criterion(result.aicc)}, "
+        f"BIC = {result.bic:.2f}",
+        f"optimiser: {optimiser_outcome(result)} after {result.iterations} iterations",
+    ]
+
+
+def ranking_table(fits, text: str) -> list[str]:
+    """The lines of a model ranking (fits best first by :data:`CRITERION`) and its recommendation ``text``."""
+    import textwrap
+
+    best = min(getattr(f.result, CRITERION) for f in fits)
+    rows = [
+        (
+            str(rank),
+            f.model,
+            str(len(f.params)),
+            f"{f.result.error_scale:.3g}",
+            f"{f.result.aic:.2f}",
+            _criterion(f.result.aicc),
+            f"{f.result.bic:.2f}",
+            f"{getattr(f.result, CRITERION) - best:.2f}",
+            str(len(f.warnings)),
+        )
+        for rank, f in enumerate(fits, start=1)
+    ]
+    head = (
+        "rank",
+        "model",
+        "k",
+        "residual scale",
+        "AIC",
+        "AICc",
+        "BIC",
+        f"d{CRITERION_LABEL[CRITERION]}",
+        "warnings",
+    )
+    widths = [max(len(row[i]) for row in (head, *rows)) for i in range(len(head))]
+    lines = [
+        f"models ranked by {CRITERION_LABEL[CRITERION]} (k: fitted parameters; dAICc < 2: not distinguishable)"
+    ]
+    lines += [
+        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip() for row in (head, *rows)
+    ]
+    lines += ["", "recommendation: " + "\n".join(textwrap.wrap(text, 100, subsequent_indent="  "))]
+    return lines
+
+
+def recommended(fits, text: str):
+    """The fit that a ranking's recommendation names (it starts with '<model> is recommended')."""
+    return next((f for f in fits if text.startswith(f"{f.model} is recommended")), fits[0])
+
+
+def optimiser_outcome(result) -> str:
+    """'converged', or 'NOT converged: <the RESULTS message>' (e.g. the data do not determine a parameter)."""
+    if result.converged:
+        return "converged"
+    from ..results import message as result_message
+
+    return f"NOT converged: {result_message(result.result)}"

@@ -13,14 +13,26 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 import textwrap
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .common import PROG, Entry, positive
+from .common import (
+    CRITERION,
+    CRITERION_LABEL,
+    PARAMETER_UNITS,  # noqa: F401 (re-exported: the demo's report uses it)
+    PROG,
+    Entry,
+    finite,
+    fit_statistics,
+    goodness_of_fit,
+    parameter_table,
+    positive,
+    ranking_table,
+    recommended,
+)
 
 if TYPE_CHECKING:  # numpy, JAX and pint are imported where they are used: `jaxprint --help` stays light
     from ..io import CapillaryTable
@@ -37,32 +49,6 @@ __all__ = [
 ]
 
 MODEL_CHOICES = ("cross", "carreau-yasuda", "power-law", "newtonian")
-#: SI unit of each fitted parameter, as printed ("-": dimensionless; the power-law m is in Pa s^n)
-PARAMETER_UNITS = {
-    "eta": "Pa s",
-    "m": "Pa s^n",
-    "n": "-",
-    "eta0": "Pa s",
-    "K": "s",
-    "alpha": "-",
-    "a1": "-",
-    "a2": "-",
-    "bagley_e": "-",
-}
-#: what each parameter is, for the table (thesis (2.9)-(2.12); bagley_e in needle radii)
-PARAMETER_MEANINGS = {
-    "eta": "viscosity",
-    "m": "consistency",
-    "n": "flow index",
-    "eta0": "zero-shear viscosity",
-    "K": "time constant (1/K: corner shear rate)",
-    "alpha": "shear-thinning exponent",
-    "a1": "transition sharpness",
-    "a2": "shear-thinning exponent",
-    "bagley_e": "Bagley end correction (radii)",
-}
-CRITERION = "aicc"
-CRITERION_LABEL = {"aic": "AIC", "aicc": "AICc", "bic": "BIC"}
 
 
 # =========================================================================================== the parser
@@ -74,7 +60,7 @@ def add_fit_parser(commands) -> None:
         "fit",
         allow_abbrev=False,
         help="fit ink parameters to measurements",
-        description="Fit material parameters to measurements, with uncertainties. Experiments: capillary (pressure–flow data on the printer), afm (force–deformation curves).",
+        description="Fit material parameters to measurements, with uncertainties. Experiments: capillary (pressure–flow data on the printer), rotational (a viscosity sweep on a rotational rheometer), afm (force–deformation curves).",
     )
     experiments = fit.add_subparsers(dest="experiment", metavar="EXPERIMENT", parser_class=type(fit))
     experiments.required = True
@@ -147,7 +133,9 @@ def add_fit_parser(commands) -> None:
     output.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     cap.set_defaults(handler=_run_capillary)
     from .afm_fit import add_fit_afm_parser  # `jaxprint fit afm`
+    from .rotational import add_fit_rotational_parser  # `jaxprint fit rotational`
 
+    add_fit_rotational_parser(experiments)
     add_fit_afm_parser(experiments)
 
 
@@ -298,189 +286,38 @@ def run_compare(data: CapillaryInput, residuals: str = "log", entrance_correctio
     )
 
 
-def recommended(fits, text: str):
-    """The fit that ``compare``'s recommendation names (it starts with '<model> is recommended')."""
-    return next((f for f in fits if text.startswith(f"{f.model} is recommended")), fits[0])
-
-
 # =========================================================================================== output
-
-
-def _finite(value):
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def _corner_shear_rate(fit):
-    """The derived corner shear rate 1/K of a Cross or Carreau–Yasuda fit: value, stderr, interval."""
-    if "K" not in fit.params:
-        return None
-    k, se = fit.params["K"], fit.stderr["K"]
-    lo, hi = fit.confidence_intervals["K"]
-    interval = (1.0 / hi if hi else 0.0, 1.0 / lo if lo else None)  # 1/K is decreasing in K
-    return {"value": 1.0 / k, "stderr": se / k**2, "confidence_interval": interval, "unit": "1/s"}
 
 
 def fit_dict(fit) -> dict:
     """The JSON object of one fit (SI units; ``null`` for infinite or undefined numbers)."""
     import numpy as np
 
-    result = fit.result
-    names = list(result.names)
-    return {
-        "model": fit.model,
-        "residuals": fit.residuals_kind,
-        "params": {n: _finite(fit.params[n]) for n in names},
-        "stderr": {n: _finite(fit.stderr[n]) for n in names},
-        "confidence_intervals": {n: [_finite(v) for v in fit.confidence_intervals[n]] for n in names},
-        "confidence_level": result.confidence_level,
-        "profile_intervals": {n: [_finite(v) for v in iv] for n, iv in result.profile_intervals.items()},
-        "units": {n: PARAMETER_UNITS.get(n, "") for n in names},
-        "correlation": {
-            "names": names,
-            "matrix": [[_finite(v) for v in row] for row in np.asarray(result.correlation)],
-        },
-        "derived": {"corner_shear_rate": _json_ready(_corner_shear_rate(fit))} if "K" in fit.params else {},
-        "n_points": result.n_points,
-        "dof": result.dof,
-        "rss": _finite(result.rss),
-        "residual_scale": _finite(result.error_scale),
-        "aic": _finite(result.aic),
-        "aicc": _finite(result.aicc),
-        "bic": _finite(result.bic),
-        "converged": result.converged,
-        "iterations": result.iterations,
-        "wall_shear_rate_range": [_finite(np.min(fit.wall_shear_rate)), _finite(np.max(fit.wall_shear_rate))],
-        "warnings": list(fit.warnings),
-    }
-
-
-def _json_ready(value):
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return _finite(value)
-    return value
-
-
-def _number(value, digits: int = 5) -> str:
-    return "inf" if value is None else f"{value:.{digits}g}"
-
-
-def _criterion(value) -> str:
-    """An information criterion with 2 decimals ('inf' where AICc is undefined: N <= k + 1)."""
-    return f"{value:.2f}" if math.isfinite(value) else "inf"
+    rates = fit.wall_shear_rate
+    return fit_statistics(fit, {"wall_shear_rate_range": [finite(np.min(rates)), finite(np.max(rates))]})
 
 
 def fit_table(fit, description: str = "") -> str:
     """The parameter table of one fit, its goodness of fit and warnings, for people."""
     import numpy as np
 
-    result = fit.result
-    pct = f"{100 * result.confidence_level:g} %"
-    rows = []
-    for n in result.names:
-        lo, hi = fit.confidence_intervals[n]
-        how = " (profile)" if n in result.profile_intervals else ""
-        rows.append(
-            (
-                n,
-                f"{fit.params[n]:.6g}",
-                f"{fit.stderr[n]:.3g}",
-                f"[{_number(lo)}, {_number(hi)}]{how}",
-                PARAMETER_UNITS.get(n, ""),
-                PARAMETER_MEANINGS.get(n, ""),
-            )
-        )
-    corner = _corner_shear_rate(fit)
-    if corner is not None:
-        lo, hi = corner["confidence_interval"]
-        rows.append(
-            (
-                "1/K",
-                f"{corner['value']:.6g}",
-                f"{corner['stderr']:.3g}",
-                f"[{_number(lo)}, {_number(hi)}]",
-                "1/s",
-                "corner shear rate (derived)",
-            )
-        )
-    head = ("parameter", "value", "std. error", f"{pct} confidence interval", "unit", "")
-    widths = [max(len(row[i]) for row in (head, *rows)) for i in range(5)]
-    lines = []
-    if description:
-        lines += [description, ""]
+    lines = [description, ""] if description else []
     lines.append(f"{fit.model} model, {fit.residuals_kind} residuals")
-    for row in (head, *rows):
-        cells = [row[0].ljust(widths[0]), row[1].rjust(widths[1]), row[2].rjust(widths[2])]
-        cells += [row[3].ljust(widths[3]), row[4].ljust(widths[4]), row[5]]
-        lines.append("  ".join(cells).rstrip())
-    scale = result.error_scale
-    scale_text = (
-        f"{scale:.3g} (about {100 * scale:.2g} % scatter of Q)"
-        if fit.residuals_kind == "log"
-        else f"{scale:.3g}"
-    )
-    if "sigma" in fit.data:
-        scale_text = f"{scale:g} (known sigma; chi^2 = RSS = {result.rss:.4g})"
-    lines += [
-        "",
-        f"goodness of fit: N = {result.n_points}, dof = {result.dof}, residual scale = {scale_text}",
-        f"                 RSS = {result.rss:.4g}, AIC = {result.aic:.2f}, AICc = {_criterion(result.aicc)}, "
-        f"BIC = {result.bic:.2f}",
-        f"optimiser: {_optimiser_outcome(result)} after {result.iterations} iterations",
+    lines += parameter_table(fit)
+    lines += ["", *goodness_of_fit(fit, "Q")]
+    lines.append(
         f"wall shear rates of the data under the fitted ink: {np.min(fit.wall_shear_rate):.4g} ... "
-        f"{np.max(fit.wall_shear_rate):.4g} 1/s",
-    ]
+        f"{np.max(fit.wall_shear_rate):.4g} 1/s"
+    )
     lines += [f"warning: {w}" for w in fit.warnings] or ["no identifiability warnings"]
     return "\n".join(lines)
 
 
 def compare_table(fits, text: str, description: str = "") -> str:
     """The ranking of ``compare``'s fits and its recommendation, then the recommended model's table."""
-    best = min(getattr(f.result, CRITERION) for f in fits)
-    rows = [
-        (
-            str(rank),
-            f.model,
-            str(len(f.params)),
-            f"{f.result.error_scale:.3g}",
-            f"{f.result.aic:.2f}",
-            _criterion(f.result.aicc),
-            f"{f.result.bic:.2f}",
-            f"{getattr(f.result, CRITERION) - best:.2f}",
-            str(len(f.warnings)),
-        )
-        for rank, f in enumerate(fits, start=1)
-    ]
-    head = (
-        "rank",
-        "model",
-        "k",
-        "residual scale",
-        "AIC",
-        "AICc",
-        "BIC",
-        f"d{CRITERION_LABEL[CRITERION]}",
-        "warnings",
-    )
-    widths = [max(len(row[i]) for row in (head, *rows)) for i in range(len(head))]
     lines = [description, ""] if description else []
-    lines.append(
-        f"models ranked by {CRITERION_LABEL[CRITERION]} (k: fitted parameters; dAICc < 2: not distinguishable)"
-    )
-    lines += [
-        "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip() for row in (head, *rows)
-    ]
-    lines += ["", "recommendation: " + "\n".join(textwrap.wrap(text, 100, subsequent_indent="  ")), ""]
-    lines.append("recommended model:")
-    lines.append(fit_table(recommended(fits, text)))
+    lines += ranking_table(fits, text)
+    lines += ["", "recommended model:", fit_table(recommended(fits, text))]
     return "\n".join(lines)
 
 
@@ -656,12 +493,3 @@ def _run_capillary(args: argparse.Namespace) -> int:
             path = write_fit_plot(args.plot, plotted, title, overwrite=args.force)
             print(f"wrote {path}", file=sys.stderr)
     return 0
-
-
-def _optimiser_outcome(result) -> str:
-    """'converged', or 'NOT converged: <the RESULTS message>' (e.g. the data do not determine a parameter)."""
-    if result.converged:
-        return "converged"
-    from ..results import message
-
-    return f"NOT converged: {message(result.result)}"
