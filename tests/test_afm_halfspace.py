@@ -559,3 +559,24 @@ def test_real_curves_match_nanite():
             weight_contact_point=entry["weight_cp"],
         )
         np.testing.assert_allclose(result.E, [c["E"] for c in entry["curves"]], rtol=0.01)
+
+
+def test_large_map_in_chunks_keeps_order_and_values(monkeypatch):
+    """A map of more than MAP_CHUNK curves of three lengths in shuffled order is fitted in length-sorted chunks
+    (padded to powers of two, the last chunk filled with copies): every curve gets back its own result, equal
+    (1e-9: the padding is masked, only the reduction order of the sums changes) to the fit of one batch."""
+    from jaxprint.fit import _halfspace
+
+    lengths = (120, 400, 90)
+    rng = np.random.RandomState(7)
+    xs, fs = [], []
+    for i in range(_halfspace.MAP_CHUNK + 9):
+        x = np.linspace(2e-6, -3e-6, lengths[i % 3])
+        xs.append(x)
+        fs.append(_clean("paraboloid", x) * (1 + 0.2 * rng.rand()) + 1e-11 * rng.standard_normal(x.size))
+    chunked = fit_afm.fit_indentation_map(xs, fs, model="paraboloid", tip_radius=R)
+    monkeypatch.setattr(_halfspace, "MAP_CHUNK", 10_000)
+    whole = fit_afm.fit_indentation_map(xs, fs, model="paraboloid", tip_radius=R)
+    np.testing.assert_allclose(chunked.E, whole.E, rtol=1e-9)
+    np.testing.assert_allclose(chunked.contact_point, whole.contact_point, rtol=0, atol=1e-15)
+    assert np.array_equal(chunked.n_points, [x.size for x in xs]) and np.all(chunked.converged)

@@ -927,6 +927,10 @@ def _map_one(options: _Options, absolute_sigma, data: _Curve):
     return params_si, stderr, core.result, core.steps, quality, n_contact_start
 
 
+#: curves per vmapped batch of :func:`fit_indentation_map` (maps with more curves are fitted in chunks)
+MAP_CHUNK = 64
+
+
 @functools.lru_cache(maxsize=32)
 def _compiled_map(options: _Options):
     return jax.jit(jax.vmap(functools.partial(_map_one, options), in_axes=(None, _MAP_AXES)))
@@ -1019,20 +1023,14 @@ def fit_indentation_map(
         if len(sigmas) != n_curves:
             raise ValueError(f"{owner}: 'sigma' must be None, a scalar or one entry per curve ({n_curves})")
     absolute_sigma = sigma is not None
-    length = max(np.size(x) for x in xs)
-    fields = {k: np.zeros((n_curves, length)) for k in ("tip_position", "force", "valid", "inv_sigma")}
-    spans, force_spans = np.zeros(n_curves), np.zeros(n_curves)
+    checked, spans, force_spans = [], np.zeros(n_curves), np.zeros(n_curves)
     for i, (x, f) in enumerate(zip(xs, fs, strict=True)):
         label = f"curve {i}: "
         x, f = _curve_arrays(owner, x, f, label)
         keep = _absolute_range(x, tip_position_range)
         spans[i], force_spans[i] = _scales(owner, x, f, keep, label)
         inv, _ = _inv_sigma(owner, sigmas[i], x.size, force_spans[i], label)
-        m = x.size
-        fields["tip_position"][i, :m], fields["tip_position"][i, m:] = x, x[0]
-        fields["force"][i, :m], fields["force"][i, m:] = f, f[0]
-        fields["valid"][i, :m] = keep
-        fields["inv_sigma"][i, :m], fields["inv_sigma"][i, m:] = inv, inv[0]
+        checked.append((x, f, keep, inv))
     options = _options(
         fit_contact_point,
         fit_baseline,
@@ -1042,28 +1040,57 @@ def fit_indentation_map(
         relative,
     )
 
-    def column(v):
-        return jnp.asarray(np.broadcast_to(np.asarray(v, np.float64), (n_curves,)))
+    def column(v, rows):
+        return jnp.asarray(np.broadcast_to(np.asarray(v, np.float64), (n_curves,))[rows])
 
-    data = _Curve(
-        tip_position=jnp.asarray(fields["tip_position"]),
-        force=jnp.asarray(fields["force"]),
-        valid=jnp.asarray(fields["valid"]),
-        mask=jnp.asarray(fields["valid"]),
-        inv_sigma=jnp.asarray(fields["inv_sigma"]),
-        nu=column(nu),
-        geometry=column(geometry),
-        length_scale=column(spans),
-        force_scale=column(force_spans),
-        contact_point=column(cps),
-        baseline=column(bls),
-        weight_contact_point=column(weight_contact_point or 0.0),
-        min_indentation=column(-math.inf if min_indentation is None else min_indentation),
-        max_indentation=column(math.inf if max_indentation is None else max_indentation),
-        max_force=column(math.inf if max_force is None else max_force),
-        model_index=jnp.asarray(_models.MODEL_NAMES.index(model), jnp.int32),
+    # Chunks of MAP_CHUNK curves of similar length (sorted by length, each chunk padded to its longest curve
+    # rounded up to a power of two, the last chunk filled with copies of its last curve): a vmapped
+    # Levenberg–Marquardt loop runs until its slowest curve has converged, and every curve costs the padded
+    # length, so one batch of all curves spends most of its time on padding and on finished curves (measured:
+    # 61 ms per curve for 1000 curves in one batch against 21 ms in a loop, benchmarks/afm_fit.py). Each
+    # (chunk, length) shape compiles once.
+    order = np.argsort([x.size for x, _, _, _ in checked], kind="stable")
+    compiled = _compiled_map(options)
+    pieces = []
+    for start in range(0, n_curves, MAP_CHUNK):
+        rows = order[start : start + MAP_CHUNK]
+        rows = (
+            np.concatenate([rows, np.full(MAP_CHUNK - rows.size, rows[-1])]) if n_curves > MAP_CHUNK else rows
+        )
+        length = 1 << max(int(max(checked[i][0].size for i in rows) - 1).bit_length(), 8)
+        fields = {k: np.zeros((rows.size, length)) for k in ("tip_position", "force", "valid", "inv_sigma")}
+        for j, i in enumerate(rows):
+            x, f, keep, inv = checked[i]
+            m = x.size
+            fields["tip_position"][j, :m], fields["tip_position"][j, m:] = x, x[0]
+            fields["force"][j, :m], fields["force"][j, m:] = f, f[0]
+            fields["valid"][j, :m] = keep
+            fields["inv_sigma"][j, :m], fields["inv_sigma"][j, m:] = inv, inv[0]
+        data = _Curve(
+            tip_position=jnp.asarray(fields["tip_position"]),
+            force=jnp.asarray(fields["force"]),
+            valid=jnp.asarray(fields["valid"]),
+            mask=jnp.asarray(fields["valid"]),
+            inv_sigma=jnp.asarray(fields["inv_sigma"]),
+            nu=column(nu, rows),
+            geometry=column(geometry, rows),
+            length_scale=column(spans, rows),
+            force_scale=column(force_spans, rows),
+            contact_point=column(cps, rows),
+            baseline=column(bls, rows),
+            weight_contact_point=column(weight_contact_point or 0.0, rows),
+            min_indentation=column(-math.inf if min_indentation is None else min_indentation, rows),
+            max_indentation=column(math.inf if max_indentation is None else max_indentation, rows),
+            max_force=column(math.inf if max_force is None else max_force, rows),
+            model_index=jnp.asarray(_models.MODEL_NAMES.index(model), jnp.int32),
+        )
+        pieces.append(jax.device_get(compiled(jnp.asarray(absolute_sigma), data)))
+    # back to the caller's order (the padding copies dropped)
+    place = np.empty(n_curves, int)
+    place[order] = np.arange(n_curves)
+    out = jax.tree_util.tree_map(
+        lambda *leaves: np.concatenate([np.atleast_1d(v) for v in leaves])[place], *pieces
     )
-    out = jax.device_get(_compiled_map(options)(jnp.asarray(absolute_sigma), data))
     (E, cp, b, s), stderr, result, steps, quality, n_contact_start = out
     n, n_contact, r2, rel_rms, trend, inside, runs_z = (np.asarray(q) for q in quality)
     E, cp, b, s = (np.asarray(v, np.float64) for v in (E, cp, b, s))
