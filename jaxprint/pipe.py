@@ -24,6 +24,13 @@ Two methods:
     stable anchored forms of ``pipe.md`` §2.5–2.7: ``intervals`` = P log-spaced power-law intervals between
     ``shear_rate_range`` = (Γ̇_first, Γ̇_last) plus a Newtonian interval at each end (the tool's convention).
 
+Yield-stress inks (``HerschelBulkley``, ``Bingham``, ``Casson``; ``docs/pipe.md`` "Yield-stress inks")
+    A rigid plug r < r_p = σ_y/β moves at u_max; outside it γ̇ = γ̇(β r). Closed forms (Buckingham–Reiner for
+    Bingham, its Herschel–Bulkley and Casson generalisations) written as sums of positive terms in the excess
+    wall stress σ_w − σ_y, so they stay accurate and differentiable up to the yield stress (``_pipe/yield_stress.py``).
+    ``method="exact"`` only (the piecewise power-law intervals cannot represent a yield stress). A wall stress
+    at or below σ_y gives the no-flow solution (Q = 0, plug_radius = A) with ``result = below_yield_stress``.
+
 Flow-rate input solves ln Q(β) = ln Q* for ln β by safeguarded Newton with the exact derivative
 d ln Q/d ln β = π A³ γ̇_w/Q − 3 (from the Rabinowitsch–Mooney form), and differentiates the solution
 implicitly. Everything is float64-accurate (enable ``jax_enable_x64``), jittable, vmappable and differentiable
@@ -32,7 +39,8 @@ with respect to every ink parameter, the radius, G or Q.
 Every solution carries ``result`` (:class:`jaxprint.results.RESULTS`, an array leaf of the solution's shape):
 ``successful``, ``invalid_parameter`` (a traced ink parameter outside ``ink.valid()``, or a radius or drive
 <= 0; concrete ones raise ``ValueError`` first), ``stress_limit`` (σ_w at or above the ink's stress limit),
-``nonfinite`` or ``max_steps_reached`` (the flow-rate iteration missed Q* by more than 1e-9 relative).
+``below_yield_stress`` (σ_w <= σ_y of a yield-stress ink: no flow), ``nonfinite`` or ``max_steps_reached`` (the
+flow-rate iteration missed Q* by more than 1e-9 relative).
 """
 
 from __future__ import annotations
@@ -53,6 +61,14 @@ from ._numerics import (
     one_minus_pow_over_p,
     safe_pow,
     warn_if_float32,
+)
+from ._pipe.yield_stress import (
+    is_yield_stress_ink,
+    log_excess_for_flow_rate,
+    yield_fields,
+    yield_inner_flow,
+    yield_shear_rate,
+    yield_velocity,
 )
 from .results import RESULTS, fail_if, invalid_if, raise_if_failed
 from .rheology import AbstractInk, Newtonian, PowerLaw, Tabulated
@@ -128,13 +144,18 @@ class PipeSolution(eqx.Module):
         wall_shear_rate: γ̇_w [1/s].
         wall_shear_stress: σ_w = −G A/2 [Pa].
         mean_shear_rate: area average of γ̇ [1/s] (S-65/S-66).
-        mean_viscosity: area average of η [Pa s] (S-67–S-71; ``inf`` for a power law with n <= 1/3).
+        mean_viscosity: area average of η [Pa s] (S-67–S-71; ``inf`` for a power law with n <= 1/3, and for a
+            yield-stress ink with σ_y > 0, whose plug of positive area has η = ∞).
         mean_shear_stress: area average of σ, −G A/3 [Pa] (S-74).
+        plug_radius: radius r_p = σ_y/β = A σ_y/σ_w [m] of the rigid core of a yield-stress ink (moving at
+            u_max, γ̇ = 0 inside); 0 for inks without a yield stress; A when σ_w <= σ_y (no flow).
         result: :class:`jaxprint.results.RESULTS` item per solve: ``successful``, ``invalid_parameter``
             (traced ink parameter outside ``ink.valid()``, radius or drive <= 0), ``stress_limit`` (wall stress
-            at or above the ink's stress limit), ``nonfinite`` (a non-finite or non-positive Q, u_max, γ̇_w or
-            mean γ̇), ``max_steps_reached`` (flow-rate iteration off Q* by more than 1e-9 relative). The
-            numbers of a non-successful solve are not meaningful.
+            at or above the ink's stress limit), ``below_yield_stress`` (σ_w <= σ_y: the ink does not flow; the
+            numbers are then the exact no-flow solution: Q = u = γ̇ = 0, plug_radius = A), ``nonfinite`` (a
+            non-finite or non-positive Q, u_max, γ̇_w or mean γ̇), ``max_steps_reached`` (flow-rate iteration
+            off Q* by more than 1e-9 relative). Otherwise the numbers of a non-successful solve are not
+            meaningful.
         iterations: Newton iterations of the flow-rate solve (0 for pressure input).
         beyond_range: True if γ̇_w lies outside the range where the viscosity is known: ``shear_rate_range``
             for the piecewise method, the measured points for a ``Tabulated`` ink (the ink is then
@@ -157,6 +178,7 @@ class PipeSolution(eqx.Module):
     mean_shear_rate: jax.Array
     mean_viscosity: jax.Array
     mean_shear_stress: jax.Array
+    plug_radius: jax.Array
     result: RESULTS
     iterations: jax.Array
     beyond_range: jax.Array
@@ -169,6 +191,12 @@ class PipeSolution(eqx.Module):
     def converged(self) -> jax.Array:
         """Boolean array: ``result == RESULTS.successful``."""
         return self.result == RESULTS.successful
+
+    @property
+    def plug_velocity(self) -> jax.Array:
+        """Velocity of the rigid core r <= plug_radius [m/s]: u_max (for an ink without a yield stress the
+        core shrinks to the centre line)."""
+        return self.u_max
 
     # ---------------------------------------------------------------------------------------- profiles
     def _check_radii(self, r):
@@ -195,11 +223,12 @@ class PipeSolution(eqx.Module):
         return self._profile("shear_rate", r)
 
     def viscosity(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
-        """η(r) [Pa s] at radii r [m] (η = σ/γ̇; the zero-shear value at r = 0)."""
+        """η(r) [Pa s] at radii r [m] (η = σ/γ̇; the zero-shear value at r = 0; ``inf`` in the plug
+        r <= plug_radius of a yield-stress ink)."""
         return self._profile("viscosity", r)
 
     def velocity(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
-        """u(r) [m/s] at radii r [m] (pub1 eq. (6)/(S-58); u(r) = ∫_r^A γ̇ dr′)."""
+        """u(r) [m/s] at radii r [m] (pub1 eq. (6)/(S-58); u(r) = ∫_r^A γ̇ dr′; u_max in a plug)."""
         return self._profile("velocity", r)
 
     def partial_flow_rate(self, r: Float[ArrayLike, "*radii"]) -> Float[Array, "*batch *radii"]:
@@ -207,8 +236,10 @@ class PipeSolution(eqx.Module):
         return self._profile("partial_flow_rate", r)
 
     def flux_fraction(self, r):
-        """ω(r) = Q(r)/Q, the fraction of the flow inside radius r (thesis (3.21)–(3.24))."""
-        return self.partial_flow_rate(r) / self.flow_rate
+        """ω(r) = Q(r)/Q, the fraction of the flow inside radius r (thesis (3.21)–(3.24)); 0 where nothing
+        flows (a yield-stress ink below its yield stress)."""
+        flowing = self.flow_rate > 0
+        return jnp.where(flowing, self.partial_flow_rate(r) / jnp.where(flowing, self.flow_rate, 1.0), 0.0)
 
 
 @functools.partial(jax.jit, static_argnums=(1,))
@@ -219,8 +250,12 @@ def _profile_compiled(sol: PipeSolution, kind: str, r):
     if kind == "shear_rate":
         if sol.method == "piecewise":
             return _piecewise_shear_rate(sol.table, r)
+        if is_yield_stress_ink(sol.ink):
+            return yield_shear_rate(sol.ink, beta, radius, r)
         return _exact_shear_rate(sol.ink, beta * r)
     if kind == "viscosity":
+        if is_yield_stress_ink(sol.ink):
+            return sol.ink.viscosity(yield_shear_rate(sol.ink, beta, radius, r))  # inf in the plug
         if sol.method == "piecewise":
             rate = _piecewise_shear_rate(sol.table, r)
             positive = r > 0
@@ -229,12 +264,18 @@ def _profile_compiled(sol: PipeSolution, kind: str, r):
     if kind == "velocity":
         if sol.method == "piecewise":
             return _piecewise_velocity(sol.table, radius, r)
+        if is_yield_stress_ink(sol.ink):
+            return yield_velocity(sol.ink, beta, radius, r)
         if closed:
             return _closed_velocity(sol.ink, beta, radius, r)
         return _exact_velocity(sol.ink, beta, radius, r, sol.quadrature_order, sol.panels)
     if kind == "partial_flow_rate":
         if sol.method == "piecewise":
             return _piecewise_partial_flow(sol.table, radius, r)
+        if is_yield_stress_ink(sol.ink):
+            # Q(r) = π [r² u(r) + ∫_0^r r′² γ̇ dr′] (integration by parts, as below)
+            u = yield_velocity(sol.ink, beta, radius, r)
+            return jnp.pi * (r**2 * u + yield_inner_flow(sol.ink, beta, radius, r))
         if closed:
             return sol.flow_rate * _closed_flux_fraction(sol.ink, r / radius)
         return _exact_partial_flow(sol.ink, beta, radius, r, sol.quadrature_order, sol.panels)
@@ -645,6 +686,12 @@ def solve(
         quadrature_order,
         panels,
     )
+    if method == "piecewise" and is_yield_stress_ink(ink):
+        raise ValueError(
+            f"pipe.solve: method='piecewise' cannot represent the yield stress of a {type(ink).__name__} ink "
+            "(its power-law intervals have no rigid plug); use method='exact', which solves yield-stress inks "
+            "in closed form"
+        )
     dtype = jnp.result_type(float)
     config = _Config(
         method,
@@ -697,6 +744,19 @@ def _raise_invalid(solution: PipeSolution, by_flow_rate: bool):
         )
     limit = np.asarray(solution.ink.stress_limit())
     tau_w = np.asarray(solution.wall_shear_stress)
+    if np.any(np.asarray(solution.result == RESULTS.below_yield_stress)):
+        below = np.asarray(solution.result == RESULTS.below_yield_stress)
+        tau_y = np.broadcast_to(np.asarray(solution.ink.yield_stress()), below.shape)
+        radius = np.broadcast_to(np.asarray(solution.radius), below.shape)
+        i = np.unravel_index(int(np.argmax(below)), below.shape) if below.ndim else ()
+        raise ValueError(
+            f"pipe.solve: the wall shear stress -G·A/2 = {float(np.broadcast_to(tau_w, below.shape)[i]):g} Pa "
+            f"does not exceed the ink's yield stress tau_y = {float(tau_y[i]):g} Pa, so the "
+            f"{type(solution.ink).__name__} ink does not flow (a rigid plug fills the needle, Q = 0). Raise the "
+            f"pressure gradient above 2·tau_y/A = {2.0 * float(tau_y[i]) / float(radius[i]):g} Pa/m (or widen "
+            "the needle, or drive by flow_rate=Q), or pass throw=False to get the no-flow solution "
+            "(result = RESULTS.below_yield_stress)"
+        )
     if np.any(tau_w >= limit):
         raise ValueError(
             f"pipe.solve: the wall shear stress -G·A/2 = {float(np.max(tau_w)):g} Pa reaches the ink's stress "
@@ -715,22 +775,41 @@ def _raise_invalid(solution: PipeSolution, by_flow_rate: bool):
 @functools.partial(jax.jit, static_argnums=(3, 4, 5))
 def _solve_compiled(ink, radius, drive, config: _Config, by_flow_rate: bool, throw: bool) -> PipeSolution:
     """The traced part of ``solve`` (compiled once per ink type, shapes and static configuration)."""
-    if by_flow_rate:
+    yield_stress = is_yield_stress_ink(ink)
+    if yield_stress:
+        # the excess wall stress S = σ_w − σ_y is the primary variable (no cancellation next to the yield)
+        tau_y = ink.yield_stress()
+        if by_flow_rate:
+            log_excess, iterations = log_excess_for_flow_rate(ink, radius, drive)
+            excess = jnp.exp(log_excess)
+            beta = (tau_y + excess) / radius
+        else:
+            beta = drive
+            excess = beta * radius - tau_y
+            iterations = jnp.zeros((), jnp.int32)
+        (q, u_max, rate_w, mean_rate, mean_eta), plug = yield_fields(ink, excess, radius)
+        table = None
+    elif by_flow_rate:
         log_beta, iterations = _log_beta_for_flow_rate(ink, radius, drive, config)
         beta = jnp.exp(log_beta)
     else:
         beta = drive
         iterations = jnp.zeros((), jnp.int32)
     limit = ink.stress_limit()
-    (q, u_max, rate_w, mean_rate, mean_eta), table = _fields(ink, beta, radius, config)
+    if not yield_stress:
+        (q, u_max, rate_w, mean_rate, mean_eta), table = _fields(ink, beta, radius, config)
     tau_w = beta * radius
     values = (q, u_max, rate_w, mean_rate)
     shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in (q, tau_w, limit)))
-    # the first failing reason wins: parameters, then the stress limit, then the numbers, then the iteration
+    # the first failing reason wins: parameters, the stress limit, the yield stress, the numbers, the iteration
     result = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, shape), RESULTS.successful)
     valid_drive = jnp.isfinite(radius) & (radius > 0) & jnp.isfinite(drive) & (drive > 0)
     result = invalid_if(result, ~(ink.valid() & valid_drive))
     result = fail_if(result, tau_w >= limit, RESULTS.stress_limit)
+    if yield_stress:
+        result = fail_if(result, ~(excess > 0), RESULTS.below_yield_stress)
+    else:
+        plug = jnp.zeros_like(tau_w)
     finite = jnp.all(jnp.stack([jnp.broadcast_to(jnp.isfinite(v) & (v > 0), shape) for v in values]), axis=0)
     result = fail_if(result, ~finite, RESULTS.nonfinite)
     if by_flow_rate:
@@ -757,6 +836,7 @@ def _solve_compiled(ink, radius, drive, config: _Config, by_flow_rate: bool, thr
         mean_shear_rate=mean_rate,
         mean_viscosity=mean_eta,
         mean_shear_stress=2.0 * tau_w / 3.0,
+        plug_radius=jnp.broadcast_to(plug, shape),
         result=result,
         iterations=iterations,
         beyond_range=beyond,

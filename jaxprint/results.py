@@ -46,6 +46,10 @@ class RESULTS(eqx.Enumeration):
         "The lattice Boltzmann run became unstable (non-finite population, density <= 0 or |u| >= c_s)."
     )
     not_identifiable = "The data do not determine the parameters (singular or ill-conditioned Jacobian)."
+    below_yield_stress = (
+        "The wall shear stress does not exceed the ink's yield stress: the ink does not flow (a rigid plug "
+        "fills the needle, Q = 0); raise the pressure gradient above 2*yield_stress/radius."
+    )
 
 
 def invalid_if(result, condition):

@@ -10,6 +10,11 @@ Every model is an ``equinox.Module`` whose fields are array leaves, so its param
   in log–log space, differentiated implicitly (dγ̇ = (dσ − ∂σ/∂θ·dθ)/σ′(γ̇)),
 * ``log_stress(log_shear_rate)`` ln σ as a function of ln γ̇, the form the pipe solver integrates.
 
+Yield-stress inks (``HerschelBulkley``, ``Bingham``, ``Casson``; issue 16) are rigid below their yield stress
+σ_y (``yield_stress()``, 0 for the other models): their inverse flow curve is exact and 0 for |σ| <= σ_y, their
+viscosity is ``inf`` at rest, and ``regularized_viscosity`` gives the Papanastasiou or Bercovier–Engelman
+smoothing for solvers that need a finite viscosity (``docs/pipe.md`` "Yield-stress inks").
+
 Shear rates are the scalar strain rate γ̇ = sqrt(2 Ṡ:Ṡ) (thesis (2.6), pub1 (S-13)); in pipe flow γ̇ = |∂u/∂r|.
 
 All models need a strictly increasing flow curve σ(γ̇) for a well-posed pipe flow (``pipe.md`` §1); a model
@@ -26,6 +31,7 @@ model evaluates in float32; Python numbers and integers become JAX's default flo
 from __future__ import annotations
 
 import abc
+from typing import Literal
 
 import equinox as eqx
 import jax
@@ -42,6 +48,9 @@ __all__ = [
     "Cross",
     "CarreauYasuda",
     "Tabulated",
+    "HerschelBulkley",
+    "Bingham",
+    "Casson",
     "MODELS",
     "make_ink",
 ]
@@ -94,6 +103,12 @@ class AbstractInk(eqx.Module):
     @abc.abstractmethod
     def stress_limit(self):
         """Supremum of the flow curve σ(γ̇) [Pa]: ``inf`` unless the model saturates (e.g. Cross α = 1)."""
+
+    def yield_stress(self) -> jax.Array:
+        """Yield stress σ_y [Pa]: the ink is rigid (γ̇ = 0) wherever |σ| <= σ_y. 0 for the generalized
+        Newtonian models; the yield-stress models (``HerschelBulkley``, ``Bingham``, ``Casson``) override it.
+        Shape and dtype of ``stress_limit()``."""
+        return jnp.zeros_like(jnp.asarray(self.stress_limit()))
 
     @abc.abstractmethod
     def _shear_rate_at_positive_stress(self, stress):
@@ -644,11 +659,288 @@ class Tabulated(AbstractInk):
         )
 
 
+# --------------------------------------------------------------------------------------------------------
+# Yield-stress models (issue 16): rigid below the yield stress σ_y, flowing above it.
+# --------------------------------------------------------------------------------------------------------
+
+Regularization = Literal["papanastasiou", "bercovier-engelman"]
+
+
+def _regularization_parameter(owner: str, method: str, M, epsilon) -> tuple[str, jax.Array]:
+    """Check ``method`` and its parameter (M [s] for Papanastasiou, ε [1/s] for Bercovier–Engelman)."""
+    if method == "papanastasiou":
+        if M is None:
+            raise ValueError(
+                f"{owner}.regularized_viscosity: method='papanastasiou' needs the stress-growth time 'M' [s] "
+                "(M > 0; the regularised viscosity at rest is about tau_y*M, the flow error is O(1/M))"
+            )
+        check_value(f"{owner}.regularized_viscosity", "M", M, low=0.0, low_open=True, unit="s")
+        return method, _as_float(M)
+    if method == "bercovier-engelman":
+        if epsilon is None:
+            raise ValueError(
+                f"{owner}.regularized_viscosity: method='bercovier-engelman' needs the shear-rate scale "
+                "'epsilon' [1/s] (epsilon > 0; the regularised viscosity at rest is tau_y/epsilon, the flow "
+                "error is O(epsilon))"
+            )
+        check_value(f"{owner}.regularized_viscosity", "epsilon", epsilon, low=0.0, low_open=True, unit="1/s")
+        return method, _as_float(epsilon)
+    raise ValueError(
+        f"{owner}.regularized_viscosity: unknown method {method!r}; valid: 'papanastasiou', 'bercovier-engelman'"
+    )
+
+
+def _inverse_rate_regularized(rate, method: str, parameter):
+    """The regularised 1/γ̇ of the yield term (finite at γ̇ = 0, with a finite gradient there):
+
+    * Papanastasiou (1987): (1 − e^{−Mγ̇})/γ̇, → M as γ̇ → 0 (parameter M [s]);
+    * Bercovier–Engelman (1980): 1/√(γ̇² + ε²), → 1/ε (parameter ε [1/s]).
+    """
+    if method == "papanastasiou":
+        x = parameter * rate
+        small = x < _SERIES_BELOW
+        safe = jnp.where(small, 1.0, rate)
+        general = -jnp.expm1(-parameter * safe) / safe
+        # (1 − e^{−x})/x = 1 − x/2 + x²/6 − x³/24 + O(x⁴): exact value and slope (−M²/2) at rest
+        series = parameter * (1.0 - x / 2.0 + x**2 / 6.0 - x**3 / 24.0)
+        return jnp.where(small, series, general)
+    return jax.lax.rsqrt(rate**2 + parameter**2)
+
+
+#: M γ̇ below which the Papanastasiou factor uses its series (truncation x⁴/120 < 1e-14 relative).
+_SERIES_BELOW = 1e-3
+
+
+def _power_law_viscosity(m, n, rate):
+    """m γ̇^(n−1) for γ̇ >= 0; at γ̇ = 0 the limit: inf (n < 1), m (n = 1), 0 (n > 1) (as ``PowerLaw``)."""
+    positive = rate > 0
+    safe = jnp.where(positive, rate, 1.0)
+    value = m * jnp.exp((n - 1.0) * jnp.log(safe))
+    return jnp.where(positive, value, jnp.where(n < 1, jnp.inf, jnp.where(n == 1, m, 0.0)))
+
+
+class HerschelBulkley(AbstractInk):
+    """Herschel–Bulkley yield-stress fluid (Herschel & Bulkley 1926): rigid (γ̇ = 0) while |σ| <= σ_y, and
+
+        σ = σ_y + m γ̇ⁿ   for γ̇ > 0,        η(γ̇) = σ/γ̇ = σ_y/γ̇ + m γ̇^(n−1).
+
+    n = 1 is the Bingham plastic (:class:`Bingham`), σ_y = 0 the power law (thesis (2.7)). Typical bioinks:
+    Pluronic F-127, GelMA/alginate with nanocellulose or Laponite, granular microgel inks.
+
+    Conventions at rest (γ̇ = 0), where the constitutive law is set-valued:
+
+    * ``viscosity(0)`` is ``inf`` when σ_y > 0 (the unyielded ink; never NaN), else the power law's limit
+      (inf for n < 1, m for n = 1, 0 for n > 1);
+    * ``stress(γ̇)`` = sign(γ̇)(σ_y + m|γ̇|ⁿ), so ``stress(0)`` = 0 (the stress at rest can be anything in
+      [−σ_y, σ_y]; the flow curve's limit γ̇ → 0⁺ is σ_y);
+    * ``shear_rate_at_stress(σ)`` = ((|σ| − σ_y)/m)^(1/n) sign(σ) for |σ| > σ_y and exactly 0 below (exact
+      inverse, no iteration).
+
+    Solvers that need a finite viscosity (lattice Boltzmann) use :meth:`regularized_viscosity`.
+
+    Fields:
+        tau_y: yield stress σ_y [Pa], >= 0.
+        m: consistency m [Pa sⁿ], > 0 (the plastic viscosity η_p for n = 1).
+        n: flow index n [-], > 0 (n < 1 shear thinning above the yield stress).
+    """
+
+    tau_y: jax.Array
+    m: jax.Array
+    n: jax.Array
+
+    def __init__(self, tau_y, m, n):
+        name = type(self).__name__
+        check_value(name, "tau_y", tau_y, low=0.0, unit="Pa")
+        check_value(name, "m", m, low=0.0, low_open=True, unit="Pa s^n")
+        check_value(name, "n", n, low=0.0, low_open=True)
+        self.tau_y, self.m, self.n = _as_floats(tau_y, m, n)
+
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        rate = jnp.abs(_as_float(shear_rate))
+        positive = rate > 0
+        safe = jnp.where(positive, rate, 1.0)
+        plastic = jnp.where(positive, self.tau_y / safe, jnp.where(self.tau_y > 0, jnp.inf, 0.0))
+        return _power_law_viscosity(self.m, self.n, rate) + plastic
+
+    def stress(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        shear_rate = _as_float(shear_rate)
+        return jnp.sign(shear_rate) * (self.tau_y + self.m * safe_pow(jnp.abs(shear_rate), self.n))
+
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        # ln(σ_y + m e^{n t}): the plain form keeps the exact derivative 1/σ in σ_y, also at σ_y = 0
+        return jnp.log(self.tau_y + self.m * jnp.exp(self.n * jnp.asarray(log_shear_rate)))
+
+    def stress_limit(self):
+        return jnp.full_like(self.tau_y * self.m * self.n, jnp.inf)
+
+    def yield_stress(self) -> jax.Array:
+        return self.tau_y + jnp.zeros_like(self.m * self.n)
+
+    def _shear_rate_at_positive_stress(self, stress):
+        return safe_pow(jnp.maximum(stress - self.tau_y, 0.0) / self.m, 1.0 / self.n)
+
+    def _excess_stress(self, shear_rate):
+        """σ(γ̇) − σ_y = m γ̇ⁿ [Pa] for γ̇ >= 0, without the cancellation of the difference."""
+        return self.m * safe_pow(shear_rate, self.n)
+
+    def regularized_viscosity(
+        self,
+        shear_rate: Float[ArrayLike, " *shape"],
+        *,
+        method: Regularization = "papanastasiou",
+        M: Float[ArrayLike, ""] | None = None,
+        epsilon: Float[ArrayLike, ""] | None = None,
+    ) -> Float[Array, " *shape"]:
+        """A viscosity [Pa s] that is finite at rest, for solvers that cannot represent a rigid plug (lattice
+        Boltzmann, finite elements); the 1/γ̇ of the yield term is smoothed:
+
+        * ``"papanastasiou"`` (Papanastasiou 1987, J. Rheol. 31:385): η = m γ̇^(n−1) + σ_y (1 − e^{−Mγ̇})/γ̇,
+          with the stress-growth time ``M`` [s] (> 0). η(0) = σ_y M + m γ̇^(n−1)|₀ (σ_y M + η_p for Bingham);
+          the regularised stress differs from the exact one by σ_y e^{−Mγ̇}, exponentially small for
+          γ̇ ≫ 1/M.
+        * ``"bercovier-engelman"`` (Bercovier & Engelman 1980, J. Comput. Phys. 36:313):
+          η = m γ̇^(n−1) + σ_y/√(γ̇² + ε²), with the shear-rate scale ``epsilon`` [1/s] (> 0); η(0) = σ_y/ε +
+          m γ̇^(n−1)|₀; the stress error is σ_y(1 − γ̇/√(γ̇²+ε²)) ≈ σ_y ε²/(2γ̇²), algebraic.
+
+        Both are first-order in the parameter: in pipe flow the unyielded core creeps as a fluid of viscosity
+        ~σ_y M (or σ_y/ε), and the relative error of Q is ∝ 1/M (∝ ε), with a constant that grows as the
+        plug fills the needle (measured for a Bingham ink with σ_w = 1 Pa, η_p = 1 Pa s: relative error of Q
+        ≈ (0.86 s)/M and ε·(0.94 s) at φ = σ_y/σ_w = 0.5, (95 s)/M and ε·(104 s) at φ = 0.9; the small
+        parameter is η_p/(σ_y M), resp. η_p ε/σ_y; ``docs/pipe.md``, tested). For n < 1 the
+        power-law term itself still diverges at γ̇ = 0 (as ``PowerLaw``); an LB solver needs its own
+        viscosity cap there. The exact pipe solution (``pipe.solve``) needs no regularisation.
+        """
+        method_, parameter = _regularization_parameter(type(self).__name__, method, M, epsilon)
+        rate = jnp.abs(_as_float(shear_rate))
+        return _power_law_viscosity(self.m, self.n, rate) + self.tau_y * _inverse_rate_regularized(
+            rate, method_, parameter
+        )
+
+    def valid(self):
+        """σ_y >= 0, m > 0, n > 0 (all finite)."""
+        return _in_range(self.tau_y, 0.0, jnp.inf) & _positive(self.m) & _positive(self.n)
+
+
+class Bingham(HerschelBulkley):
+    """Bingham plastic σ = σ_y + η_p γ̇ above the yield stress (Bingham 1922): ``HerschelBulkley`` with n = 1.
+
+    Fields (as ``HerschelBulkley``): tau_y = σ_y [Pa] >= 0; m = the plastic viscosity η_p [Pa s] > 0 (also
+    readable as ``eta_p``); n = 1.
+    """
+
+    def __init__(self, tau_y, eta_p):
+        check_value("Bingham", "eta_p", eta_p, low=0.0, low_open=True, unit="Pa s")
+        super().__init__(tau_y, eta_p, 1.0)
+
+    @property
+    def eta_p(self) -> jax.Array:
+        """Plastic viscosity η_p = m [Pa s]."""
+        return self.m
+
+
+class Casson(AbstractInk):
+    """Casson fluid (Casson 1959): rigid while |σ| <= σ_y, and √σ = √σ_y + √(η_c γ̇) for γ̇ > 0, i.e.
+
+        σ = (√σ_y + √(η_c γ̇))²,   η(γ̇) = (√(σ_y/γ̇) + √η_c)²,   γ̇(σ) = (√σ − √σ_y)²/η_c  (σ > σ_y).
+
+    Conventions at rest as ``HerschelBulkley``: ``viscosity(0)`` = inf for σ_y > 0 (η_c for σ_y = 0),
+    ``stress(0)`` = 0, ``shear_rate_at_stress`` exactly 0 below the yield stress. Note ∂σ/∂σ_y =
+    1 + √(η_c γ̇/σ_y) diverges as σ_y → 0: derivatives in ``tau_y`` at exactly 0 are infinite.
+
+    Fields:
+        tau_y: yield stress σ_y [Pa], >= 0.
+        eta_c: Casson viscosity η_c [Pa s], > 0 (the high-shear viscosity).
+    """
+
+    tau_y: jax.Array
+    eta_c: jax.Array
+
+    def __init__(self, tau_y, eta_c):
+        check_value("Casson", "tau_y", tau_y, low=0.0, unit="Pa")
+        check_value("Casson", "eta_c", eta_c, low=0.0, low_open=True, unit="Pa s")
+        self.tau_y, self.eta_c = _as_floats(tau_y, eta_c)
+
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        rate = jnp.abs(_as_float(shear_rate))
+        positive = rate > 0
+        safe = jnp.where(positive, rate, 1.0)
+        value = (jnp.sqrt(self.tau_y / safe) + jnp.sqrt(self.eta_c)) ** 2
+        at_zero = jnp.where(self.tau_y > 0, jnp.inf, self.eta_c)
+        return jnp.where(positive, value, at_zero)
+
+    def stress(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        shear_rate = _as_float(shear_rate)
+        rate = jnp.abs(shear_rate)
+        return jnp.sign(shear_rate) * (self.tau_y + self._excess_stress(rate))
+
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        return 2.0 * jnp.log(
+            jnp.sqrt(self.tau_y) + jnp.sqrt(self.eta_c) * jnp.exp(0.5 * jnp.asarray(log_shear_rate))
+        )
+
+    def stress_limit(self):
+        return jnp.full_like(self.tau_y * self.eta_c, jnp.inf)
+
+    def yield_stress(self) -> jax.Array:
+        return self.tau_y + jnp.zeros_like(self.eta_c)
+
+    def _shear_rate_at_positive_stress(self, stress):
+        # (√σ − √σ_y)² = ((σ − σ_y)/(√σ + √σ_y))²: no cancellation next to the yield stress
+        flowing = stress > self.tau_y
+        excess = jnp.where(flowing, stress - self.tau_y, 0.0)
+        root_sum = jnp.sqrt(jnp.where(flowing, stress, 1.0)) + jnp.sqrt(self.tau_y)
+        return jnp.where(flowing, (excess / root_sum) ** 2 / self.eta_c, 0.0)
+
+    def _excess_stress(self, shear_rate):
+        """σ(γ̇) − σ_y = 2√(σ_y η_c γ̇) + η_c γ̇ [Pa] for γ̇ >= 0."""
+        viscous = self.eta_c * shear_rate
+        positive = (viscous > 0) & (self.tau_y > 0)
+        cross = jnp.sqrt(jnp.where(positive, self.tau_y * viscous, 1.0))
+        return jnp.where(positive, 2.0 * cross, 0.0) + viscous
+
+    def regularized_viscosity(
+        self,
+        shear_rate: Float[ArrayLike, " *shape"],
+        *,
+        method: Regularization = "papanastasiou",
+        M: Float[ArrayLike, ""] | None = None,
+        epsilon: Float[ArrayLike, ""] | None = None,
+    ) -> Float[Array, " *shape"]:
+        """A viscosity [Pa s] finite at rest (see ``HerschelBulkley.regularized_viscosity``), smoothing the
+        √(σ_y/γ̇) of the Casson law:
+
+        * ``"papanastasiou"``: η = (√η_c + √σ_y (1 − e^{−√(Mγ̇)})/√γ̇)², M [s] > 0; η(0) = (√η_c + √(σ_y M))²
+          (the Papanastasiou–Casson form, e.g. Neofytou 2005);
+        * ``"bercovier-engelman"``: η = (√η_c + √σ_y (γ̇² + ε²)^(−1/4))², ε [1/s] > 0; η(0) = (√η_c +
+          √(σ_y/ε))².
+
+        The stress error decays like e^{−√(Mγ̇)} (resp. algebraically) away from the plug; flow errors are
+        first order in 1/M (resp. ε), as for Herschel–Bulkley.
+        """
+        method_, parameter = _regularization_parameter("Casson", method, M, epsilon)
+        rate = jnp.abs(_as_float(shear_rate))
+        if method_ == "papanastasiou":
+            # (1 − e^{−√M x})/x with x = √γ̇ (→ √M at rest)
+            root = jnp.sqrt(jnp.where(rate > 0, rate, 1.0))
+            root = jnp.where(rate > 0, root, 0.0)
+            factor = _inverse_rate_regularized(root, method_, jnp.sqrt(parameter))
+        else:
+            factor = jnp.sqrt(_inverse_rate_regularized(rate, method_, parameter))
+        return (jnp.sqrt(self.eta_c) + jnp.sqrt(self.tau_y) * factor) ** 2
+
+    def valid(self):
+        """σ_y >= 0, η_c > 0 (all finite)."""
+        return _in_range(self.tau_y, 0.0, jnp.inf) & _positive(self.eta_c)
+
+
 MODELS: dict[str, type[AbstractInk]] = {
     "newtonian": Newtonian,
     "power-law": PowerLaw,
     "cross": Cross,
     "carreau-yasuda": CarreauYasuda,
+    "herschel-bulkley": HerschelBulkley,
+    "bingham": Bingham,
+    "casson": Casson,
 }
 _ALIASES = {
     "powerlaw": "power-law",
@@ -656,23 +948,33 @@ _ALIASES = {
     "cy": "carreau-yasuda",
     "carreau_yasuda": "carreau-yasuda",
     "carreauyasuda": "carreau-yasuda",
+    "hb": "herschel-bulkley",
+    "herschel_bulkley": "herschel-bulkley",
+    "herschelbulkley": "herschel-bulkley",
 }
 _PARAMETERS = {
     "newtonian": ("eta",),
     "power-law": ("m", "n"),
     "cross": ("eta0", "K", "alpha", "eta_inf"),
     "carreau-yasuda": ("eta0", "eta_inf", "K", "a1", "a2"),
+    "herschel-bulkley": ("tau_y", "m", "n"),
+    "bingham": ("tau_y", "eta_p"),
+    "casson": ("tau_y", "eta_c"),
 }
 _REQUIRED = {
     "newtonian": ("eta",),
     "power-law": ("m", "n"),
     "cross": ("eta0", "K", "alpha"),
     "carreau-yasuda": ("eta0", "eta_inf", "K", "a1", "a2"),
+    "herschel-bulkley": ("tau_y", "m", "n"),
+    "bingham": ("tau_y", "eta_p"),
+    "casson": ("tau_y", "eta_c"),
 }
 
 
 def make_ink(model: str, **parameters) -> AbstractInk:
-    """Build a model by name (``newtonian``, ``power-law``, ``cross``, ``carreau-yasuda``) from keywords.
+    """Build a model by name (``newtonian``, ``power-law``, ``cross``, ``carreau-yasuda``, and the yield-stress
+    models ``herschel-bulkley`` (alias ``hb``), ``bingham``, ``casson``) from keywords.
 
     Raises ``ValueError`` naming an unknown model, an unknown parameter or a missing one.
     """

@@ -52,7 +52,7 @@ def test_cross_identities():
     """pipe.md §1: η(1/K) = η0/2 for Cross-3 and any α; CY with a1 = a2 = α and η∞ = 0 is Cross-3."""
     for alpha in (0.0, 0.2, 0.6, 0.95, 1.0):
         ink = R.Cross(eta0=7.0, K=0.3, alpha=alpha)
-        assert float(ink.viscosity(1 / 0.3)) == pytest.approx(3.5, rel=1e-15)
+        assert float(ink.viscosity(1 / 0.3)) == pytest.approx(3.5, abs=0, rel=1e-15)
     rate = np.logspace(-5, 7, 25)
     cross = R.Cross(eta0=6.8, K=1 / 27.9, alpha=0.78)
     cy = R.CarreauYasuda(eta0=6.8, eta_inf=0.0, K=1 / 27.9, a1=0.78, a2=0.78)
@@ -65,7 +65,7 @@ def test_high_shear_power_law_limit():
     ink = R.Cross(eta0=eta0, K=K, alpha=alpha)
     rate = 1e12  # (Kγ̇)^α ≈ 3e6: relative deviation ≈ (Kγ̇)^-α ≈ 3e-7
     m, n = eta0 * K**-alpha, 1 - alpha
-    assert float(ink.viscosity(rate)) == pytest.approx(m * rate ** (n - 1), rel=1e-6)
+    assert float(ink.viscosity(rate)) == pytest.approx(m * rate ** (n - 1), abs=0, rel=1e-6)
 
 
 @pytest.mark.slow
@@ -97,7 +97,7 @@ def test_inverse_against_brentq():
             xtol=1e-15,
         )
         # rel 1e-13: brentq's xtol 1e-15 in ln γ̇ plus numpy/jax rounding
-        assert float(ink.shear_rate_at_stress(tau)) == pytest.approx(np.exp(ref), rel=1e-13)
+        assert float(ink.shear_rate_at_stress(tau)) == pytest.approx(np.exp(ref), abs=0, rel=1e-13)
 
 
 @pytest.mark.slow
@@ -152,8 +152,8 @@ def test_tabulated_power_law_data_is_exact():
     probe = np.logspace(-2, 4, 50)
     np.testing.assert_allclose(ink.viscosity(probe), 2.0 * probe ** (0.3 - 1), rtol=1e-12)
     # Newtonian continuation outside the data (pipe.md §2.2, S-3/S-4)
-    assert float(ink.viscosity(1e-5)) == pytest.approx(2.0 * 1e-2 ** (0.3 - 1), rel=1e-13)
-    assert float(ink.viscosity(1e7)) == pytest.approx(2.0 * 1e4 ** (0.3 - 1), rel=1e-13)
+    assert float(ink.viscosity(1e-5)) == pytest.approx(2.0 * 1e-2 ** (0.3 - 1), abs=0, rel=1e-13)
+    assert float(ink.viscosity(1e7)) == pytest.approx(2.0 * 1e4 ** (0.3 - 1), abs=0, rel=1e-13)
 
 
 @pytest.mark.slow
@@ -207,7 +207,7 @@ def test_tabulated_flow_curve_monotone(slopes, log_eta0):
         (lambda: R.Tabulated([1.0, 2.0, 3.0], [1.0, 0.2, 0.1]), "flow curve"),
         (lambda: R.Tabulated([1.0], [1.0]), "at least 2"),
         (lambda: R.Tabulated([1.0, -2.0], [1.0, 1.0]), "'shear_rate'"),
-        (lambda: R.make_ink("bingham", tau_y=1.0), "unknown ink model 'bingham'"),
+        (lambda: R.make_ink("maxwell", tau_y=1.0), "unknown ink model 'maxwell'"),
         (lambda: R.make_ink("cross", eta0=1.0, K=1.0, alpha=0.5, n=2.0), r"unknown parameter\(s\) \['n'\]"),
         (lambda: R.make_ink("cross", eta0=1.0, K=1.0), r"missing parameter\(s\) \['alpha'\]"),
     ],

@@ -67,6 +67,9 @@ INK_PARAMETERS = {
     "alpha": "",
     "a1": "",
     "a2": "",
+    "tau_y": "Pa",  # yield stress (herschel-bulkley, bingham, casson)
+    "eta_p": "Pa*s",  # Bingham plastic viscosity
+    "eta_c": "Pa*s",  # Casson viscosity
 }
 NEEDLE_SIZE = ("radius", "diameter", "gauge")
 DRIVES = ("pressure", "pressure_gradient", "flow_rate")

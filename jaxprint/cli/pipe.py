@@ -33,6 +33,7 @@ SOLUTION_FIELDS = (
     ("mean_shear_rate", "1/s"),
     ("mean_viscosity", "Pa s"),
     ("mean_shear_stress", "Pa"),
+    ("plug_radius", "m"),
 )
 DEFAULT_POINTS = 201
 #: Plausible ranges of extrusion printing, for notes (not errors): a value outside is most likely a unit slip.
@@ -122,7 +123,15 @@ def solve(job: PipeJob):
         )
     if not bool(solution.converged):
         stress, limit = float(solution.wall_shear_stress), float(job.ink.stress_limit())
-        if stress >= limit:
+        yield_stress = float(job.ink.yield_stress())
+        if stress <= yield_stress:
+            needed = 2.0 * yield_stress / float(solution.radius)
+            reason = (
+                f"the wall shear stress {stress:g} Pa does not exceed the ink's yield stress {yield_stress:g} Pa, "
+                f"so the ink does not flow; the pressure gradient must exceed 2 tau_y/A = {needed:g} Pa/m"
+                + (f" (a pressure drop of {needed * job.length:g} Pa over the needle)" if job.length else "")
+            )
+        elif stress >= limit:
             reason = (
                 f"the wall shear stress {stress:g} Pa reaches the ink's stress limit {limit:g} Pa (its flow "
                 "curve saturates); lower the drive"

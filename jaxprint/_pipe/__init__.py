@@ -1,0 +1,1 @@
+"""Internals of :mod:`jaxprint.pipe` (re-exported there)."""
