@@ -71,7 +71,7 @@ def test_hertz_probe_spec_numbers_and_inverse():
     assert float(afm.hertz_sphere(1.0, 680.0, 0.48, R, Rp)) == pytest.approx(4.7035, abs=5e-5)
     nN = {1e-6: 4.01, 2e-6: 11.35, 5e-6: 44.9, 10e-6: 126.9}
     for depth, value in nN.items():
-        assert float(afm.hertz_sphere(depth, 580.0, 0.48, R, Rp)) * 1e9 == pytest.approx(value, rel=2e-3)
+        assert float(afm.hertz_sphere(depth, 580.0, 0.48, R, Rp)) * 1e9 == pytest.approx(value, abs=0, rel=2e-3)
     # S-3 inverts S-4 exactly; also with an elastic probe
     depth = np.geomspace(1e-8, 1e-5, 7)
     for kwargs in ({}, {"probe_E": 2e3, "probe_nu": 0.3}):
@@ -97,7 +97,7 @@ def test_hertz_jit_grad_finite_at_zero():
     g = jax.grad(lambda d: afm.hertz_two_plate(d, 1.0, NU, 1.0))
     assert float(g(0.0)) == 0.0 and np.isfinite(float(g(0.1)))
     # dF/dε = 1.5 c ε^0.5
-    assert float(jax.jit(g)(0.04)) == pytest.approx(1.5 * 1.7325 * 0.2, rel=1e-4)
+    assert float(jax.jit(g)(0.04)) == pytest.approx(1.5 * 1.7325 * 0.2, abs=0, rel=1e-4)
     gs = jax.grad(lambda d: afm.hertz_indentation(d, 1.0, NU, 1.0, 0.5, bottom_contact=True))
     assert float(gs(0.0)) == 0.0
     assert np.all(np.isfinite(np.asarray(jax.vmap(gs)(jnp.linspace(0.0, 0.1, 5)))))
@@ -170,7 +170,7 @@ def test_compression_matches_spec_mesh_table(curves):
     for delta, ref in SPEC_H02.items():
         i = DEFORMATIONS.index(delta)
         tol = 0.10 if delta <= 0.1 else 0.05
-        assert f[i] == pytest.approx(ref, rel=tol), delta
+        assert f[i] == pytest.approx(ref, abs=0, rel=tol), delta
 
 
 @pytest.mark.slow
@@ -194,10 +194,10 @@ def test_compression_balance_anchors_and_measures(curves):
     # spec §9.5 (h = 0.15, w = 1): σ_cell/E = 0.1068, D = 0.0872 at δ = 0.2; 0.4116, 0.3641 at 0.5 — within
     # 5 % on this coarser mesh
     c = curves[1.0]
-    assert c.cell_stress[2] == pytest.approx(0.1068, rel=0.05)
-    assert c.cell_stress[5] == pytest.approx(0.4116, rel=0.05)
-    assert c.taylor_deformation[2] == pytest.approx(0.0872, rel=0.05)
-    assert c.taylor_deformation[5] == pytest.approx(0.3641, rel=0.05)
+    assert c.cell_stress[2] == pytest.approx(0.1068, abs=0, rel=0.05)
+    assert c.cell_stress[5] == pytest.approx(0.4116, abs=0, rel=0.05)
+    assert c.taylor_deformation[2] == pytest.approx(0.0872, abs=0, rel=0.05)
+    assert c.taylor_deformation[5] == pytest.approx(0.3641, abs=0, rel=0.05)
 
 
 def test_lower_w_is_stiffer_with_an_earlier_upturn(curves):
@@ -206,8 +206,8 @@ def test_lower_w_is_stiffer_with_an_earlier_upturn(curves):
     ratio = hard / soft
     assert np.all(np.diff(ratio) > 0), ratio  # the w = 0.25 curve turns up earlier
     # spec §9.5 (h = 0.15): f(w = .25)/f(w = 1) = 1.06 at δ = 0.1 and 1.44 at 0.5; within 5 % here
-    assert ratio[1] == pytest.approx(0.07670 / 0.07224, rel=0.05)
-    assert ratio[5] == pytest.approx(2.075 / 1.443, rel=0.05)
+    assert ratio[1] == pytest.approx(0.07670 / 0.07224, abs=0, rel=0.05)
+    assert ratio[5] == pytest.approx(2.075 / 1.443, abs=0, rel=0.05)
 
 
 @pytest.mark.slow
@@ -251,7 +251,7 @@ def test_homogeneous_equivalent_nucleus_cell():
     geometry = mesh.reference_geometry(cell)
     E = hyperelastic.per_region(geometry, (1.0, 10.0))
     E_eff = float(hyperelastic.homogeneous_equivalent_modulus(geometry, E))
-    assert E_eff == pytest.approx(2.125, rel=0.03)  # faceted nucleus: its volume fraction is not exactly λ³
+    assert E_eff == pytest.approx(2.125, abs=0, rel=0.03)  # faceted nucleus: its volume fraction is not exactly λ³
     deltas = [0.1, 0.4, 0.6, 0.75]
     options = {"keep_positions": False, "max_step": 0.15}  # long substeps: fewer equilibria on the way
     inhom = afm.compress(cell, hyperelastic.NeoHookean(E, NU), deltas, **options)

@@ -143,7 +143,7 @@ def test_pyramid_and_cone_prefactors():
     Es = E / (1 - nu**2)
     for model, factor in (("cone", 2 / math.pi), ("pyramid4", 1 / math.sqrt(2)), ("pyramid3", 0.8887)):
         F = float(afm.indentation_force(model, d, E, nu=nu, half_angle=ALPHA))
-        assert F == pytest.approx(factor * math.tan(ALPHA) * Es * d**2, rel=1e-15)
+        assert F == pytest.approx(factor * math.tan(ALPHA) * Es * d**2, abs=0, rel=1e-15)
 
 
 def test_sphere_tends_to_hertz():
@@ -178,15 +178,15 @@ def test_sphere_and_cone_against_sneddon_quadrature():
         a = R_mp * mp.mpf(fraction)
         delta, force = _sneddon_punch(lambda rho: rho / mp.sqrt(R_mp**2 - rho**2), a, E_star)
         ours = float(afm.sneddon_sphere(float(delta), E, nu=nu, tip_radius=R))
-        assert ours == pytest.approx(float(force), rel=1e-13), fraction
+        assert ours == pytest.approx(float(force), abs=0, rel=1e-13), fraction
         contact = float(afm.sneddon_sphere_contact_radius(float(delta), R))
-        assert contact == pytest.approx(float(a), rel=1e-13)
-        assert float(afm.sneddon_sphere_indentation(float(a), R)) == pytest.approx(float(delta), rel=1e-14)
+        assert contact == pytest.approx(float(a), abs=0, rel=1e-13)
+        assert float(afm.sneddon_sphere_indentation(float(a), R)) == pytest.approx(float(delta), abs=0, rel=1e-14)
     cot = 1 / mp.tan(mp.mpf(ALPHA))
     for a in (mp.mpf("1e-7"), mp.mpf("2e-6")):
         delta, force = _sneddon_punch(lambda rho: cot, a, E_star)
         assert float(afm.cone(float(delta), E, nu=nu, half_angle=ALPHA)) == pytest.approx(
-            float(force), rel=1e-14
+            float(force), abs=0, rel=1e-14
         )
 
 
@@ -198,7 +198,7 @@ def test_sphere_is_accurate_over_the_whole_range():
         a = mp.tanh(u)  # R = 1
         exact = (a * a + 1) / 2 * mp.log((1 + a) / (1 - a)) - a
         assert float(afm.sneddon_sphere(float(d), 1.0, nu=0.0, tip_radius=1.0)) == pytest.approx(
-            float(exact), rel=3e-15
+            float(exact), abs=0, rel=3e-15
         )
     mp.mp.dps = 15
 
@@ -234,7 +234,7 @@ def test_no_contact_and_large_indentation_are_finite(model):
     grad_d = jax.grad(lambda d: jnp.sum(afm.indentation_force(model, d, 1e3, **g)))(d)
     assert float(grad_d[0]) == 0.0 and float(grad_d[1]) == 0.0
     if model == "sneddon_sphere":  # flat-punch limit: dF/dδ → 2 E* R
-        assert float(grad_d[3]) == pytest.approx(2 * 1e3 / 0.75 * R, rel=1e-12)
+        assert float(grad_d[3]) == pytest.approx(2 * 1e3 / 0.75 * R, abs=0, rel=1e-12)
 
 
 def test_models_jit_and_vmap():
@@ -312,7 +312,7 @@ def test_map_recovers_parameters_with_honest_errors(monte_carlo, model):
     # with the true σ (absolute_sigma) the errors agree with the estimated-scale ones within their scatter
     np.testing.assert_allclose(known.E[good], fit.E[good], rtol=1e-9)
     assert known.E_stderr[good].mean() / fit.E_stderr[good].mean() == pytest.approx(1.0, abs=0.05)
-    assert fit.trustworthy[N_SEEDS] and fit.E[N_SEEDS] == pytest.approx(E_TRUE, rel=0.03)
+    assert fit.trustworthy[N_SEEDS] and fit.E[N_SEEDS] == pytest.approx(E_TRUE, abs=0, rel=0.03)
     # the curve without contact does not stop the map, it is flagged
     assert not fit.trustworthy[-1] and fit.reasons[-1] != "ok"
 
@@ -335,12 +335,12 @@ def test_map_equals_single_fits(monte_carlo, single_fits, model):
     for single, i in zip(single_fits[model], (0, N_SEEDS), strict=True):
         # the same start, passes and optimiser on padded (map) or unpadded (single) data: equal to the
         # optimiser's tolerance (a last accepted step may differ at the 1e-9 level)
-        assert single.E == pytest.approx(fit.E[i], rel=1e-7)
-        assert single.contact_point == pytest.approx(fit.contact_point[i], rel=1e-7)
+        assert single.E == pytest.approx(fit.E[i], abs=0, rel=1e-7)
+        assert single.contact_point == pytest.approx(fit.contact_point[i], abs=0, rel=1e-7)
         assert single.baseline == pytest.approx(fit.baseline[i], rel=1e-6, abs=1e-6 * single.baseline_stderr)
-        assert single.E_stderr == pytest.approx(fit.E_stderr[i], rel=1e-6)
-        assert single.contact_point_stderr == pytest.approx(fit.contact_point_stderr[i], rel=1e-6)
-        assert single.quality.r_squared == pytest.approx(fit.r_squared[i], rel=1e-9)
+        assert single.E_stderr == pytest.approx(fit.E_stderr[i], abs=0, rel=1e-6)
+        assert single.contact_point_stderr == pytest.approx(fit.contact_point_stderr[i], abs=0, rel=1e-6)
+        assert single.quality.r_squared == pytest.approx(fit.r_squared[i], abs=0, rel=1e-9)
         assert single.quality.modulus_trend == pytest.approx(fit.modulus_trend[i], rel=1e-5, abs=1e-9)
         assert single.trustworthy == fit.trustworthy[i] and single.reason == fit.reasons[i]
         assert single.quality.residual_runs_z == pytest.approx(fit.residual_runs_z[i], abs=1e-9)
@@ -355,16 +355,16 @@ def test_single_fit_result(single_fits):
     assert fit.result.stderr["E"] == fit.E_stderr
     lo, hi = fit.result.confidence_intervals["contact_point"]
     assert lo < fit.contact_point < hi and hi - lo == pytest.approx(
-        2 * 1.96 * fit.contact_point_stderr, rel=0.01
+        2 * 1.96 * fit.contact_point_stderr, abs=0, rel=0.01
     )
     np.testing.assert_allclose(fit.residuals, fit.force - fit.predict(fit.tip_position))
     # the error scale is in units of the force span; RMS vs √(RSS/dof): a factor √(397/400)
-    assert np.std(fit.residuals) == pytest.approx(fit.result.error_scale * np.ptp(fit.force), rel=0.01)
+    assert np.std(fit.residuals) == pytest.approx(fit.result.error_scale * np.ptp(fit.force), abs=0, rel=0.01)
     # the apparent modulus is flat at E (within the noise) and starts above the 5 % threshold
     delta, apparent = fit.apparent_modulus()
     assert np.all(np.diff(delta) >= 0) and delta[0] > 0.05 * delta[-1]
     deep = delta > 0.5 * delta[-1]
-    assert np.median(apparent[deep]) == pytest.approx(fit.E, rel=0.01)
+    assert np.median(apparent[deep]) == pytest.approx(fit.E, abs=0, rel=0.01)
     assert "trustworthy" in fit.summary()
 
 
@@ -397,7 +397,7 @@ def test_relative_fit_range():
     assert np.count_nonzero(single.fit_mask != expected) <= 2  # the contact point is known to ~1 sample
     assert np.all(single.contact_point - X[single.fit_mask] <= limit)
     assert fit.n_points[0] == single.quality.n_points
-    assert single.E == pytest.approx(fit.E[0], rel=1e-7)
+    assert single.E == pytest.approx(fit.E[0], abs=0, rel=1e-7)
     assert single.E == pytest.approx(E_TRUE, abs=4 * single.E_stderr)
     assert np.all(fit.trustworthy)
 
@@ -544,7 +544,7 @@ def test_real_curves_match_nanite():
             )
             assert np.all(result.converged)
             for i, f in enumerate(fits):
-                assert result.E[i] == pytest.approx(f["E"], rel=0.01), (expected[i]["file"], model, weight)
+                assert result.E[i] == pytest.approx(f["E"], abs=0, rel=0.01), (expected[i]["file"], model, weight)
                 assert abs(result.contact_point[i] - f["contact_point_raw"]) < 2e-9
     # the 2×2 JPK force map, with nanite's default weighting
     for entry in reference["maps"]:

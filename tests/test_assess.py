@@ -23,10 +23,10 @@ def test_estimates_closed_forms(newtonian):
     assert [row[0] for row in result.estimates] == list(ESTIMATES)
     u_avg = DROP * RADIUS**2 / (8 * ETA * LENGTH)  # Hagen–Poiseuille
     # 1e-10: the exact method integrates the Newtonian flow curve to round-off
-    assert result.estimate("mean_residence_time") == pytest.approx(LENGTH / u_avg, rel=1e-10)
-    assert result.estimate("minimum_residence_time") == pytest.approx(LENGTH / (2 * u_avg), rel=1e-10)
+    assert result.estimate("mean_residence_time") == pytest.approx(LENGTH / u_avg, abs=0, rel=1e-10)
+    assert result.estimate("minimum_residence_time") == pytest.approx(LENGTH / (2 * u_avg), abs=0, rel=1e-10)
     wall_stress = DROP * RADIUS / (2 * LENGTH)  # σ(r) = σ_w r/A: cells die beyond r_c = A σ_c/σ_w
-    assert result.estimate("critical_radius") == pytest.approx(RADIUS * 200.0 / wall_stress, rel=1e-10)
+    assert result.estimate("critical_radius") == pytest.approx(RADIUS * 200.0 / wall_stress, abs=0, rel=1e-10)
 
 
 @pytest.mark.slow
@@ -48,7 +48,7 @@ def test_roscoe_states_are_the_direct_calls(newtonian):
     exit_ = roscoe.exit_elongation(solution, cells.shear_modulus, cells.w, branch=cells.branch, throw=False)
     np.testing.assert_allclose(result.exit.von_mises_stress, exit_.von_mises_stress, rtol=1e-12)
     assert result.estimate("survival_gaussian") == pytest.approx(
-        float(printing.survival_gaussian(solution, 200.0, 20.0)), rel=1e-12
+        float(printing.survival_gaussian(solution, 200.0, 20.0)), abs=0, rel=1e-12
     )
 
 

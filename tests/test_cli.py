@@ -45,7 +45,7 @@ def _assert_matches(result, solution):
     assert set(result) == {*FIELDS, "inputs"}
     for name in FIELDS:
         # same computation on the same floats; rel 1e-14 only allows for a different op order between calls
-        assert result[name] == pytest.approx(float(getattr(solution, name)), rel=1e-14), name
+        assert result[name] == pytest.approx(float(getattr(solution, name)), abs=0, rel=1e-14), name
 
 
 def test_json_pressure_drop_matches_solve(capsys):
@@ -65,7 +65,7 @@ def test_json_gauge_diameter_and_flow_rate_units(capsys):
     assert result["inputs"]["radius"] == 255e-6 and result["inputs"]["gauge"] == 21
     assert result["inputs"]["ink"]["parameters"] == {"eta": 5e-3}
     q = result["inputs"]["flow_rate"]
-    assert q == pytest.approx(141e-9 / 3600, rel=1e-15)
+    assert q == pytest.approx(141e-9 / 3600, abs=0, rel=1e-15)
     _assert_matches(result, pipe.solve(rheology.Newtonian(5e-3), 255e-6, flow_rate=q))
 
     result = _json(capsys, *CROSS, "--diameter", "0.551 mm", "--pressure-gradient", "-3.5e6")
@@ -109,7 +109,7 @@ def test_config_file_with_overrides(capsys, tmp_path):
     job = EXAMPLES / "alginate_21G.toml"
     result = _json(capsys, "--config", str(job))
     assert result["inputs"]["pressure_drop"] == 1e5 and result["inputs"]["radius"] == 275.5e-6
-    assert result["inputs"]["ink"]["parameters"]["K"] == pytest.approx(1 / 27.9, rel=1e-15)
+    assert result["inputs"]["ink"]["parameters"]["K"] == pytest.approx(1 / 27.9, abs=0, rel=1e-15)
     # a lone parameter option changes that parameter; a drive option replaces the file's drive
     result = _json(capsys, "--config", str(job), "--K", "0.0358", "--pressure-gradient", "-3.5e6")
     assert result["inputs"]["ink"]["parameters"] == {"eta0": 6.8, "K": 0.0358, "alpha": 0.78}
@@ -140,10 +140,10 @@ def test_plot_and_csv_written_and_refused_without_force(capsys, tmp_path):
     assert data[0, 0] == 0.0 and data[-1, 0] == 275.5e-6
     solution = pipe.solve(_cross(), 275.5e-6, pressure_drop=1e5, length=28e-3)
     # the profiles end at the solution's integral values (tolerances: quadrature of u(r) vs the fields')
-    assert data[0, 1] == pytest.approx(float(solution.u_max), rel=1e-12)
+    assert data[0, 1] == pytest.approx(float(solution.u_max), abs=0, rel=1e-12)
     assert data[-1, 1] == pytest.approx(0.0, abs=1e-15)
-    assert data[-1, 2] == pytest.approx(float(solution.wall_shear_rate), rel=1e-12)
-    assert data[-1, 4] == pytest.approx(float(solution.wall_shear_stress), rel=1e-15)
+    assert data[-1, 2] == pytest.approx(float(solution.wall_shear_rate), abs=0, rel=1e-12)
+    assert data[-1, 4] == pytest.approx(float(solution.wall_shear_stress), abs=0, rel=1e-15)
     capsys.readouterr()
 
     before = (plot.stat().st_mtime_ns, table.read_text())
@@ -326,8 +326,8 @@ def test_demo_writes_its_files_and_refuses_to_overwrite(capsys, tmp_path):
     assert set(summary) == {*FIELDS, "inputs"}
     # The demo's needle flow uses the ink fitted to the synthetic capillary data (3 % noise), whose parameters
     # are uncertain by a few per cent: pub1 Fig. 7 (u_max = 0.1419 m/s, wall shear rate 2434 1/s) within 3 %.
-    assert summary["u_max"] == pytest.approx(0.1419, rel=3e-2)
-    assert summary["wall_shear_rate"] == pytest.approx(2434, rel=3e-2)
+    assert summary["u_max"] == pytest.approx(0.1419, abs=0, rel=3e-2)
+    assert summary["wall_shear_rate"] == pytest.approx(2434, abs=0, rel=3e-2)
     report = (output / "report.md").read_text()
     assert "## Needle flow" in report and "## Measured viscosity table" in report and "## Cells" in report
     capsys.readouterr()
@@ -344,9 +344,9 @@ def test_example_job_reproduces_pub1_fig7(capsys):
     u_max = 0.1419 m/s, u_avg = 0.0975 m/s, wall shear rate 2434 1/s, to the 3–4 digits printed there."""
     assert main(["pipe", "--config", str(EXAMPLES / "alginate_21G.toml"), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["u_max"] == pytest.approx(0.1419, rel=1e-3)
-    assert summary["u_avg"] == pytest.approx(0.0975, rel=1e-3)
-    assert summary["wall_shear_rate"] == pytest.approx(2434, rel=1e-3)
+    assert summary["u_max"] == pytest.approx(0.1419, abs=0, rel=1e-3)
+    assert summary["u_avg"] == pytest.approx(0.0975, abs=0, rel=1e-3)
+    assert summary["wall_shear_rate"] == pytest.approx(2434, abs=0, rel=1e-3)
 
 
 def test_console_script_help():

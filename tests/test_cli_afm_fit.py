@@ -58,7 +58,7 @@ def test_example_curve_matches_nanite(capsys, nanite, model, nanite_model):
         result = json.loads(out)
         assert result["model"] == model and len(result["curves"]) == 1
         curve = result["curves"][0]
-        assert curve["E"] == pytest.approx(_nanite_E(nanite, EXAMPLE.name, nanite_model, weighting), rel=0.01)
+        assert curve["E"] == pytest.approx(_nanite_E(nanite, EXAMPLE.name, nanite_model, weighting), abs=0, rel=0.01)
         assert curve["E_stderr"] > 0 and curve["contact_point"] is not None and curve["nu"] == 0.5
         assert isinstance(curve["trustworthy"], bool) and isinstance(curve["reason"], str)
     default = _nanite_E(nanite, EXAMPLE.name, nanite_model, "nanite default")
@@ -73,7 +73,7 @@ def test_igor_and_workshop_files(capsys, nanite, tmp_path):
     # a drifting baseline: the joint fit (contact point, baseline free) lands within 1 % of nanite's default
     # fit (measured 0.14 %: the approach/retract split differs by 5 points)
     igor = _nanite_E(nanite, "fmt-igor-fd_U3_3_p10004.ibw", "hertz_para", "nanite default")
-    assert E == pytest.approx(igor, rel=0.01)
+    assert E == pytest.approx(igor, abs=0, rel=0.01)
     workshop = DATA / "fmt-afm-workshop-fd_single_2021-10-22_14.16.csv"
     status, _, err = _run(capsys, "fit", "afm", workshop, "--model", "paraboloid", "--tip-radius", "10um")
     assert status == 2 and "--spring-constant" in err and len(err.strip().splitlines()) == 1
@@ -98,14 +98,14 @@ def test_force_map_csv_plot_and_json(capsys, tmp_path):
     grid = sorted({(int(r["grid_index_x"]), int(r["grid_index_y"])) for r in rows})
     assert len(grid) == 4 and all(0 <= v <= 9 for xy in grid for v in xy)
     for row, curve in zip(rows, curves, strict=True):
-        assert float(row["E [Pa]"]) == pytest.approx(curve["E"], rel=1e-9)
+        assert float(row["E [Pa]"]) == pytest.approx(curve["E"], abs=0, rel=1e-9)
     assert image.stat().st_size > 1000
     # a single curve of the map gives the same E as in the vectorised fit
     status, out, _ = _run(capsys, "fit", "afm", path, "--model", "paraboloid", "--tip-radius", "5um", "--curves",
                           "2", "--json")  # fmt: skip
     assert status == 0
     single = json.loads(out)["curves"][0]
-    assert single["curve"] == 2 and single["E"] == pytest.approx(curves[2]["E"], rel=1e-6)
+    assert single["curve"] == 2 and single["E"] == pytest.approx(curves[2]["E"], abs=0, rel=1e-6)
 
 
 def test_single_curve_plot_and_text(capsys, tmp_path):

@@ -103,8 +103,8 @@ def test_demo_roscoe_profile_matches_direct_calls(demo):
     # the cell stress grows with r, so the maximum during printing is the last radius (A − R_c)
     every = cells["roscoe"]["profile"]
     peak = cells["roscoe"]["maximum_cell_stress"]
-    assert peak["radial_position"] == pytest.approx(radius - rc, rel=1e-15)
-    assert peak["von_mises_stress"] == pytest.approx(every[-1]["von_mises_stress"], rel=1e-12)
+    assert peak["radial_position"] == pytest.approx(radius - rc, abs=0, rel=1e-15)
+    assert peak["von_mises_stress"] == pytest.approx(every[-1]["von_mises_stress"], abs=0, rel=1e-12)
     assert np.all(np.diff([row["von_mises_stress"] for row in every]) > 0)
 
 
@@ -114,13 +114,13 @@ def test_demo_exit_state_closed_form(demo):
     assert exit_["converged"] and exit_["branch"] == "compressive"
     a1, a2, a3 = exit_["stretches"]
     # axisymmetric and volume preserving (1e-12: the solver's tolerance on the stretch)
-    assert a2 == pytest.approx(a3, rel=1e-12) and a1 * a2 * a3 == pytest.approx(1.0, rel=1e-12)
+    assert a2 == pytest.approx(a3, abs=0, rel=1e-12) and a1 * a2 * a3 == pytest.approx(1.0, abs=0, rel=1e-12)
     assert a1 < 1.0  # compressed along the axis at the exit (oblate)
     # neo-Hookean spheroid: σ_vM/µ = |α1² − 1/α1| (nozzle_exit.md §4.2); 1e-12 relative
-    assert exit_["von_mises_stress"] == pytest.approx(1000.0 * abs(a1**2 - 1.0 / a1), rel=1e-12)
+    assert exit_["von_mises_stress"] == pytest.approx(1000.0 * abs(a1**2 - 1.0 / a1), abs=0, rel=1e-12)
     estimates = _load(demo, "cells.json")["estimates"]
     assert exit_["elongational_stress"] == pytest.approx(
-        estimates["exit_elongational_stress"]["value"], rel=1e-14
+        estimates["exit_elongational_stress"]["value"], abs=0, rel=1e-14
     )
 
 
@@ -160,9 +160,9 @@ def test_assess_fits_capillary_data_given_as_options(demo, tmp_path, capsys):
     assert "maximum cell stress (Roscoe" in printed
     fitted, reference = _load(output, "fit.json")["params"], _load(demo, "fit.json")["params"]
     for name, value in reference.items():
-        assert fitted[name] == pytest.approx(value, rel=1e-10), name
+        assert fitted[name] == pytest.approx(value, abs=0, rel=1e-10), name
     assert _load(output, "summary.json")["flow_rate"] == pytest.approx(
-        _load(demo, "summary.json")["flow_rate"], rel=1e-10
+        _load(demo, "summary.json")["flow_rate"], abs=0, rel=1e-10
     )
     estimates = _load(output, "cells.json")["estimates"]
     assert "survival_sharp" in estimates and "survival_gaussian" not in estimates  # no --spread
@@ -179,15 +179,15 @@ def test_assess_model_ink_with_cell_options(tmp_path, capsys):
     assert "fit.json" not in {p.name for p in output.iterdir()}
     cells = _load(output, "cells.json")
     assert cells["inputs"]["shear_modulus"] == 2000.0 and cells["inputs"]["w"] == 0.5
-    assert cells["inputs"]["cell_radius"] == pytest.approx(10e-6, rel=1e-15)
+    assert cells["inputs"]["cell_radius"] == pytest.approx(10e-6, abs=0, rel=1e-15)
     assert cells["inputs"]["critical_stress"] is None and "survival_sharp" not in cells["estimates"]
     peak = cells["roscoe"]["maximum_cell_stress"]
     summary = _load(output, "summary.json")
     fluid = summary["wall_shear_stress"] * (275.5e-6 - 10e-6) / 275.5e-6
     # 1e-12: σ_f = −G r/2 computed from the same G along two routes
-    assert peak["fluid_stress"] == pytest.approx(fluid, rel=1e-12)
+    assert peak["fluid_stress"] == pytest.approx(fluid, abs=0, rel=1e-12)
     state = roscoe.steady_shear(np.full(2, fluid / 2000.0), 0.5, 1.0)  # 2 points: the batch of 16 above
-    assert peak["von_mises_stress"] == pytest.approx(2000.0 * float(state.von_mises[0]), rel=1e-10)
+    assert peak["von_mises_stress"] == pytest.approx(2000.0 * float(state.von_mises[0]), abs=0, rel=1e-10)
     report = (output / "report.md").read_text()
     assert report.startswith("# my run") and "Mooney–Rivlin (w = 0.5)" in report
 

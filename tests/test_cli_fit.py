@@ -110,7 +110,7 @@ def test_fit_of_the_bundled_csv_recovers_the_generating_values(bundled_json):
     # the residual scale estimates the generator's 3 % log-normal noise (10 points: ±25 % is ~1.5 sigma of s)
     assert 0.03 * 0.6 < result["residual_scale"] < 0.03 * 1.4
     corner = result["derived"]["corner_shear_rate"]
-    assert corner["value"] == pytest.approx(1 / result["params"]["K"], rel=1e-15)
+    assert corner["value"] == pytest.approx(1 / result["params"]["K"], abs=0, rel=1e-15)
     lo, hi = corner["confidence_interval"]
     assert lo <= 27.9 <= hi
 
@@ -133,9 +133,9 @@ def test_json_inputs_and_the_python_api_on_the_same_data_typed_in_si(bundled_jso
     fit = capillary.fit(dp, mass_flow_rate=mass, density=1000.0, radius=275.5e-6, length=28e-3)
     for name in TRUTH:
         # the same fit on the same floats up to the last bits of the unit conversion
-        assert bundled_json["params"][name] == pytest.approx(fit.params[name], rel=1e-8), name
-        assert bundled_json["stderr"][name] == pytest.approx(fit.stderr[name], rel=1e-6), name
-    assert bundled_json["aicc"] == pytest.approx(fit.aicc, rel=1e-8)
+        assert bundled_json["params"][name] == pytest.approx(fit.params[name], abs=0, rel=1e-8), name
+        assert bundled_json["stderr"][name] == pytest.approx(fit.stderr[name], abs=0, rel=1e-6), name
+    assert bundled_json["aicc"] == pytest.approx(fit.aicc, abs=0, rel=1e-8)
 
 
 def test_table_output(capsys):
@@ -339,13 +339,13 @@ def test_demo_fits_the_bundled_data_and_writes_fit_json(capsys, tmp_path):
     }
     fit = json.loads((output / "fit.json").read_text())
     assert set(fit) == JSON_KEYS | {"generating"}
-    assert fit["generating"] == pytest.approx(TRUTH, rel=1e-15)
+    assert fit["generating"] == pytest.approx(TRUTH, abs=0, rel=1e-15)
     summary = json.loads((output / "summary.json").read_text())
     # the needle flow uses the fitted ink
-    assert summary["inputs"]["ink"]["parameters"] == pytest.approx(fit["params"], rel=1e-15)
+    assert summary["inputs"]["ink"]["parameters"] == pytest.approx(fit["params"], abs=0, rel=1e-15)
     assert summary["inputs"]["ink"]["fitted_to"].endswith("alginate_capillary_synthetic.csv")
     # pub1 Fig. 7 (published parameters): the fitted ink is within its uncertainty of them; the flow at 100 kPa
     # (Q ~ p^(1/n), n ≈ 0.22) agrees to a few per cent
-    assert summary["u_max"] == pytest.approx(0.1419, rel=0.05)
+    assert summary["u_max"] == pytest.approx(0.1419, abs=0, rel=0.05)
     report = (output / "report.md").read_text()
     assert "## Ink fitted to capillary data" in report and "synthetic" in report and "fit.png" in report

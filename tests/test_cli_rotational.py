@@ -120,7 +120,7 @@ def test_fit_of_the_bundled_csv_recovers_the_generating_values(bundled_json):
     # relative standard deviation is 1/sqrt(46) = 15 %, so ±35 % is more than 2 of them
     assert NOISE * 0.65 < result["residual_scale"] < NOISE * 1.35
     corner = result["derived"]["corner_shear_rate"]
-    assert corner["value"] == pytest.approx(1 / result["params"]["K"], rel=1e-15)
+    assert corner["value"] == pytest.approx(1 / result["params"]["K"], abs=0, rel=1e-15)
     lo, hi = corner["confidence_interval"]
     assert lo <= 27.9 <= hi
 
@@ -142,9 +142,9 @@ def test_json_inputs_and_the_python_api_on_the_same_data_typed_in_si(bundled_jso
     fit = rotational.fit(rate, eta, model="cross")
     for name in TRUTH:
         # the same fit on the same floats up to the last bits of the unit conversion
-        assert bundled_json["params"][name] == pytest.approx(fit.params[name], rel=1e-8), name
-        assert bundled_json["stderr"][name] == pytest.approx(fit.stderr[name], rel=1e-6), name
-    assert bundled_json["aicc"] == pytest.approx(fit.aicc, rel=1e-8)
+        assert bundled_json["params"][name] == pytest.approx(fit.params[name], abs=0, rel=1e-8), name
+        assert bundled_json["stderr"][name] == pytest.approx(fit.stderr[name], abs=0, rel=1e-6), name
+    assert bundled_json["aicc"] == pytest.approx(fit.aicc, abs=0, rel=1e-8)
 
 
 def test_table_output(capsys):
@@ -277,11 +277,11 @@ def test_shear_stress_input_equals_viscosity_input(tmp_path, bundled_json):
     assert from_stress["inputs"]["given"] == "shear_stress" and from_stress["inputs"]["sigma"] is True
     for name in TRUTH:
         # ~1e-15 input differences; the optimiser's tolerances make the fit continuous to ~1e-9
-        assert from_stress["params"][name] == pytest.approx(from_viscosity["params"][name], rel=1e-9)
-        assert from_stress["stderr"][name] == pytest.approx(from_viscosity["stderr"][name], rel=1e-6)
+        assert from_stress["params"][name] == pytest.approx(from_viscosity["params"][name], abs=0, rel=1e-9)
+        assert from_stress["stderr"][name] == pytest.approx(from_viscosity["stderr"][name], abs=0, rel=1e-6)
     # a known sigma of 5 % against 4 % scatter: chi^2 statistics, close to but not the unweighted fit
     assert from_viscosity["residual_scale"] == 1.0
-    assert from_viscosity["params"]["eta0"] == pytest.approx(bundled_json["params"]["eta0"], rel=0.02)
+    assert from_viscosity["params"]["eta0"] == pytest.approx(bundled_json["params"]["eta0"], abs=0, rel=0.02)
 
 
 def test_reader_keeps_repeated_shear_rates_which_the_viscosity_table_refuses(tmp_path):

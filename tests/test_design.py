@@ -65,7 +65,7 @@ def test_single_result_summary_and_dict():
     assert info["design"]["x"] == pytest.approx(1.5, abs=1e-5) and info["converged"] is True
     assert len(info["history"]["objective"]) == int(result.history.count)
     # the history starts at the initial design (the middle of the box: x = y = 5.05)
-    assert info["history"]["objective"][0] == pytest.approx(3.05**2 + 4.05**2, rel=1e-12)
+    assert info["history"]["objective"][0] == pytest.approx(3.05**2 + 4.05**2, abs=0, rel=1e-12)
 
 
 def test_reverse_mode_and_jit_agree_with_forward_mode():
@@ -97,7 +97,7 @@ def test_bound_active_optimum_is_exact():
     assert bool(result.converged) and result.constraint_names == ()
     assert float(result.design["x"]) == 0.8 and list(np.asarray(result.at_bound)) == [1, 0]
     assert float(result.design["y"]) == pytest.approx(0.64, abs=1e-8)  # 1-D smooth problem in y: 1e-8
-    assert float(result.objective) == pytest.approx(0.04, rel=1e-10)
+    assert float(result.objective) == pytest.approx(0.04, abs=0, rel=1e-10)
 
 
 def test_statuses_without_raising():
@@ -163,12 +163,12 @@ def test_needle_design_constraint_active_at_the_largest_needle(needle):
     assert r.names == ("radius", "pressure_drop") and r.constraint_names == ("max_cell_stress",)
     # a wider needle carries more flow at the same cell stress: the radius goes to its upper bound
     assert list(np.asarray(r.at_bound)) == [1, 0] and float(r.design["radius"]) == pytest.approx(
-        300e-6, rel=1e-15
+        300e-6, abs=0, rel=1e-15
     )
     assert float(r.multipliers[0]) > 0 and abs(float(r.constraints[0])) <= 1e-6
     q = r.quantities
-    assert float(q["max_cell_von_mises_stress"]) == pytest.approx(800.0, rel=1e-6)
-    assert float(q["flow_rate"]) == pytest.approx(np.exp(-float(r.objective)), rel=1e-14)
+    assert float(q["max_cell_von_mises_stress"]) == pytest.approx(800.0, abs=0, rel=1e-6)
+    assert float(q["flow_rate"]) == pytest.approx(np.exp(-float(r.objective)), abs=0, rel=1e-14)
 
 
 @pytest.mark.slow
@@ -178,10 +178,10 @@ def test_needle_design_matches_an_independent_root_find(needle):
     radius = 300e-6
     root = brentq(lambda dp: _roscoe_stress_at(dp, radius) - 800.0, 1e4, 5e5, xtol=1e-9, rtol=1e-14)
     # 1e-5: constraint tolerance 1e-6 in ln σ_vM and dlnσ_vM/dlnΔp ~ 0.9 give ~1e-6; margin for the optimiser
-    assert float(needle.design["pressure_drop"]) == pytest.approx(root, rel=1e-5)
+    assert float(needle.design["pressure_drop"]) == pytest.approx(root, abs=0, rel=1e-5)
     # the optimiser's own cell stress is the same function of Δp (1e-9: Newton tolerances of the two paths)
     assert _roscoe_stress_at(float(needle.design["pressure_drop"]), radius) == pytest.approx(
-        float(needle.quantities["max_cell_von_mises_stress"]), rel=1e-9
+        float(needle.quantities["max_cell_von_mises_stress"]), abs=0, rel=1e-9
     )
 
 
@@ -212,7 +212,7 @@ def test_needle_design_reuses_the_compiled_program_for_new_numbers(needle):
         rheology.Cross(eta0=5.0, K=0.05, alpha=0.7), **{**NEEDLE, "max_cell_stress": 600.0}
     )
     assert bool(other.converged)
-    assert float(other.quantities["max_cell_von_mises_stress"]) == pytest.approx(600.0, rel=1e-6)
+    assert float(other.quantities["max_cell_von_mises_stress"]) == pytest.approx(600.0, abs=0, rel=1e-6)
     assert float(other.design["pressure_drop"]) < float(needle.design["pressure_drop"])
 
 
@@ -230,10 +230,10 @@ def test_ink_design_minimises_cell_strain_at_the_required_flow():
     kw = dict(radius=100e-6, flow_rate=1e-9, min_rest_viscosity=5.0, rest_shear_rate=1.0)
     r = design.ink_design(INK, bounds, **kw)
     assert bool(r.converged), r.message
-    assert list(np.asarray(r.at_bound)) == [0, 1] and float(r.design["K"]) == pytest.approx(10.0, rel=1e-15)
+    assert list(np.asarray(r.at_bound)) == [0, 1] and float(r.design["K"]) == pytest.approx(10.0, abs=0, rel=1e-15)
     alpha = float(INK.alpha)
-    assert float(r.design["eta0"]) == pytest.approx(5.0 * (1.0 + 10.0**alpha), rel=1e-6)
-    assert float(r.quantities["rest_viscosity"]) == pytest.approx(5.0, rel=1e-6)
+    assert float(r.design["eta0"]) == pytest.approx(5.0 * (1.0 + 10.0**alpha), abs=0, rel=1e-6)
+    assert float(r.quantities["rest_viscosity"]) == pytest.approx(5.0, abs=0, rel=1e-6)
 
     def deformation(eta0, k):
         solution = pipe.solve(rheology.Cross(eta0=eta0, K=k, alpha=alpha), 100e-6, flow_rate=1e-9)
@@ -242,7 +242,7 @@ def test_ink_design_minimises_cell_strain_at_the_required_flow():
 
     best = deformation(float(r.design["eta0"]), 10.0)
     # the optimiser's D is the plain API's (1e-9: Newton tolerances of the two paths)
-    assert float(r.quantities["max_cell_taylor_deformation"]) == pytest.approx(best, rel=1e-9)
+    assert float(r.quantities["max_cell_taylor_deformation"]) == pytest.approx(best, abs=0, rel=1e-9)
     for k in (0.1, 1.0, 5.0):  # feasible points on the constraint, smaller K: worse
         assert deformation(5.0 * (1.0 + k**alpha), k) > best
     assert deformation(float(r.design["eta0"]) * 1.5, 10.0) > best  # feasible, more viscous: worse

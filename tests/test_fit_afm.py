@@ -98,11 +98,11 @@ def test_cached_table_is_the_spec_mesh(curves):
 def test_cached_table_matches_spec_reference(curves):
     for w, row in SPEC.items():
         for delta, ref in row.items():
-            assert _node(curves, w, delta) == pytest.approx(ref, rel=_tolerance(delta)), (w, delta)
+            assert _node(curves, w, delta) == pytest.approx(ref, abs=0, rel=_tolerance(delta)), (w, delta)
     for w, row in SPEC_STRESS.items():
         for delta, (stress, taylor) in row.items():
-            assert _node(curves, w, delta, "cell_stress") == pytest.approx(stress, rel=0.03), (w, delta)
-            assert _node(curves, w, delta, "taylor_deformation") == pytest.approx(taylor, rel=0.03), (
+            assert _node(curves, w, delta, "cell_stress") == pytest.approx(stress, abs=0, rel=0.03), (w, delta)
+            assert _node(curves, w, delta, "taylor_deformation") == pytest.approx(taylor, abs=0, rel=0.03), (
                 w,
                 delta,
             )
@@ -175,7 +175,7 @@ def test_fit_at_a_new_nu_recovers_E(curves, table):
     d = np.linspace(0.05, 0.6, 30)
     force = 300.0 * R**2 * np.asarray(_afm_master.master_force(table, d, 0.6, 0.42))
     result = fit_afm.fit(fit_afm.AFMData(d, force, R), nu=0.42)
-    assert result.E == pytest.approx(300.0, rel=1e-6) and result.w == pytest.approx(0.6, abs=1e-5)
+    assert result.E == pytest.approx(300.0, abs=0, rel=1e-6) and result.w == pytest.approx(0.6, abs=1e-5)
     assert result.nu == 0.42
 
 
@@ -203,7 +203,7 @@ def test_interpolant_reproduces_nodes_and_is_smooth(curves, table):
         t = _afm_master.interpolant(reduced)
         for i, w in enumerate(curves.w):
             value = float(_afm_master.master_force(t, curves.deformation[j], w, NU))
-            assert value == pytest.approx(curves.force[k, i, j], rel=0.01), (w, curves.deformation[j])
+            assert value == pytest.approx(curves.force[k, i, j], abs=0, rel=0.01), (w, curves.deformation[j])
     # leave-one-out in w (interior nodes): cubic Hermite in w to < 2 %
     for i in range(1, len(curves.w) - 1):
         keep = np.arange(len(curves.w)) != i
@@ -238,7 +238,7 @@ def test_interpolant_limits_and_gradients(table):
         float(_afm_master.master_force(table, d0 + h, 0.4, NU))
         - float(_afm_master.master_force(table, d0 - h, 0.4, NU))
     ) / (2 * h)
-    assert float(grad(d0, 0.4)[0]) == pytest.approx(fd, rel=1e-5)
+    assert float(grad(d0, 0.4)[0]) == pytest.approx(fd, abs=0, rel=1e-5)
 
 
 # ---------------------------------------------------------------------------------------------- fits
@@ -257,10 +257,10 @@ def test_linear_E_at_fixed_w(table):
     d, force = _synthetic(table, 180.0, 0.5, noise=0.0, seed=0)
     data = fit_afm.AFMData(d, force, R)
     result = fit_afm.fit(data, w=0.5)
-    assert result.E == pytest.approx(180.0, rel=1e-9)
+    assert result.E == pytest.approx(180.0, abs=0, rel=1e-9)
     scan = fit_afm.scan_w(data)
     i = int(np.argmin(np.abs(scan["w"] - 0.5)))
-    assert scan["E"][i] == pytest.approx(180.0, rel=1e-9) and scan["rss"][i] == pytest.approx(0.0, abs=1e-30)
+    assert scan["E"][i] == pytest.approx(180.0, abs=0, rel=1e-9) and scan["rss"][i] == pytest.approx(0.0, abs=1e-30)
 
 
 def test_fit_recovers_E_and_w_within_uncertainty(table):
@@ -293,13 +293,13 @@ def test_fit_with_contact_offset_and_relative_residuals(table):
     d, force = _synthetic(table, 150.0, 0.25, noise=0.0, seed=1, offset=0.02)
     result = fit_afm.fit(fit_afm.AFMData(d, force, R), fit_offset=True)
     assert result.offset == pytest.approx(0.02, abs=1e-6)
-    assert result.E == pytest.approx(150.0, rel=1e-5) and result.w == pytest.approx(0.25, abs=1e-4)
+    assert result.E == pytest.approx(150.0, abs=0, rel=1e-5) and result.w == pytest.approx(0.25, abs=1e-4)
     assert result.offset_length == pytest.approx(0.02 * 2 * R, abs=1e-6 * 2 * R)  # δ0 to 1e-6 as above
     d, force = _synthetic(table, 150.0, 0.25, noise=0.0, seed=1)
     rel = fit_afm.fit(fit_afm.AFMData(d, force, R), residuals="relative")
     # noise-free data: the optimiser's stopping rule (rtol 1e-8 on the step in the flat E–w valley) leaves
     # parameter errors ~1e-5 and curve errors ~5e-6
-    assert rel.E == pytest.approx(150.0, rel=2e-5) and rel.w == pytest.approx(0.25, abs=2e-5)
+    assert rel.E == pytest.approx(150.0, abs=0, rel=2e-5) and rel.w == pytest.approx(0.25, abs=2e-5)
     np.testing.assert_allclose(rel.predict(d), force, rtol=1e-5)
 
 
@@ -308,9 +308,9 @@ def test_hertz_fit_exact_on_hertz_data():
     d = np.linspace(0.01, 0.2, 15)
     force = np.asarray(afm.hertz_two_plate(d, 300.0, NU, R))
     result = fit_afm.fit_hertz(fit_afm.AFMData(d, force, R))
-    assert result.E == pytest.approx(300.0, rel=1e-9)
+    assert result.E == pytest.approx(300.0, abs=0, rel=1e-9)
     offset = fit_afm.fit_hertz(fit_afm.AFMData(d - 0.005, force, R), fit_offset=True)
-    assert offset.E == pytest.approx(300.0, rel=1e-6) and offset.offset == pytest.approx(0.005, abs=1e-7)
+    assert offset.E == pytest.approx(300.0, abs=0, rel=1e-6) and offset.offset == pytest.approx(0.005, abs=1e-7)
 
 
 def test_hertz_underestimates_a_hardening_cell(table):
@@ -359,7 +359,7 @@ def test_fit_refuses_data_beyond_the_table(curves, table):
     with pytest.raises(ValueError, match="beyond the master curves"):
         fit_afm.fit(data)
     short = fit_afm.fit(data, max_deformation=curves.max_deformation)
-    assert short.result.n_points == 40 and short.E == pytest.approx(200.0, rel=1e-6)
+    assert short.result.n_points == 40 and short.E == pytest.approx(200.0, abs=0, rel=1e-6)
     with pytest.raises(ValueError, match="'radius'"):
         fit_afm.AFMData(d, d, -1.0)
 
@@ -378,7 +378,7 @@ def test_indentation_fit_recovers_E():
         depth * radius, force, radius, probe, w=1.0, element_size=0.3, w_grid=(0.5, 1.0), points=6
     )
     assert result.curves is curves  # cached, not simulated again
-    assert result.E == pytest.approx(580.0, rel=1e-9)
+    assert result.E == pytest.approx(580.0, abs=0, rel=1e-9)
     assert result.offset_length == 0.0
     assert np.all(np.isfinite(result.predict(depth)))
     with pytest.raises(ValueError, match="largest indentation"):
@@ -409,7 +409,7 @@ def test_fit_nu_on_a_table_with_several_nu(curves):
     force = 180.0 * R**2 * np.asarray(_afm_master.master_force(t, d, 0.6, 0.47))
     result = fit_afm.fit(fit_afm.AFMData(d, force, R), fit_nu=True, curves=multi)
     assert result.nu == pytest.approx(0.47, abs=1e-4)
-    assert result.E == pytest.approx(180.0, rel=1e-3) and result.w == pytest.approx(0.6, abs=1e-3)
+    assert result.E == pytest.approx(180.0, abs=0, rel=1e-3) and result.w == pytest.approx(0.6, abs=1e-3)
     assert "nu" in result.fitted
 
 

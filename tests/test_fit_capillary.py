@@ -165,7 +165,7 @@ def test_recovers_parameters_from_mass_flow_and_density(cross_flow, cross_noise_
     # Q = ṁ/ρ exactly, so the data and the fit are those of the volumetric case (1e-12: rounding of ṁ/ρ)
     np.testing.assert_allclose(result.data["flow_rate"], cross_flow, rtol=1e-12)
     for k in CROSS:
-        assert result.params[k] == pytest.approx(cross_noise_free_fit.params[k], rel=1e-8)
+        assert result.params[k] == pytest.approx(cross_noise_free_fit.params[k], abs=0, rel=1e-8)
 
 
 def test_recovers_parameters_from_several_needles():
@@ -289,8 +289,8 @@ def test_log_residuals_identify_what_absolute_residuals_do_not(cross_flow):
             PRESSURES, q, radius=RADIUS, length=LENGTH, residuals="absolute", profile=False
         )
         # the log fit stays close (observed: within 10.3 % for η0, 1.4 % for α), without warnings
-        assert by_log.params["eta0"] == pytest.approx(CROSS["eta0"], rel=0.2), seed
-        assert by_log.params["alpha"] == pytest.approx(CROSS["alpha"], rel=0.05), seed
+        assert by_log.params["eta0"] == pytest.approx(CROSS["eta0"], abs=0, rel=0.2), seed
+        assert by_log.params["alpha"] == pytest.approx(CROSS["alpha"], abs=0, rel=0.05), seed
         assert by_log.warnings == (), (seed, by_log.warnings)
         log_error.append(abs(math.log(by_log.params["eta0"] / CROSS["eta0"])))
         absolute_error.append(abs(math.log(by_absolute.params["eta0"] / CROSS["eta0"])))
@@ -328,7 +328,7 @@ def test_power_law_region_data_give_the_identifiability_warning_and_profile_inte
     # standard errors of ln m with 3 % noise on 10 points; observed 0.4 %)
     assert abs(result.params["alpha"] - truth["alpha"]) <= 4 * result.stderr["alpha"]
     m = result.params["eta0"] * result.params["K"] ** -result.params["alpha"]
-    assert m == pytest.approx(POWER_LAW["m"], rel=0.05)
+    assert m == pytest.approx(POWER_LAW["m"], abs=0, rel=0.05)
     assert "power-law region" in result.summary()
 
 
@@ -345,7 +345,7 @@ def test_entrance_correction_is_recovered_from_two_lengths():
     truth = dict(CROSS, bagley_e=bagley)
     errors = relative_errors(result.params, truth)
     assert max(errors.values()) <= 1e-6, errors  # noise-free data, as in the recovery tests
-    assert result.ink.eta0 == pytest.approx(CROSS["eta0"], rel=1e-6)  # the ink does not carry e
+    assert result.ink.eta0 == pytest.approx(CROSS["eta0"], abs=0, rel=1e-6)  # the ink does not carry e
     # predict() applies the correction: the fitted curve goes through the data of the short needle
     value, _, _ = result.predict(pressure[5:], length=8e-3, band=None)
     np.testing.assert_allclose(value, q[5:], rtol=1e-6)
@@ -465,7 +465,7 @@ def test_compare_recommends_newtonian_on_newtonian_data():
     fits, text = capillary.compare(PRESSURES, q, radius=RADIUS, length=LENGTH, profile=False)
     assert text.startswith("newtonian is recommended"), text
     best = next(f for f in fits if f.model == "newtonian")
-    assert best.params["eta"] == pytest.approx(NEWTONIAN["eta"], rel=0.05)  # ~5 standard errors at 3 %/√10
+    assert best.params["eta"] == pytest.approx(NEWTONIAN["eta"], abs=0, rel=0.05)  # ~5 standard errors at 3 %/√10
     # Over many data sets AICc with the Δ < 2 rule picks the power law (n ≠ 1) only when 10 ln(RSS_N/RSS_P)
     # exceeds 2 plus the AICc penalty difference 4.29, i.e. when F(1, 7) > 6.1: probability 0.043. Over 30
     # seeds the count is Binomial(30, 0.043) (mean 1.3; observed 1); more than 5 has probability 0.2 %.
@@ -519,7 +519,7 @@ def test_loss_gradient_matches_central_differences(model, kind, params, cross_fl
         up[k], down[k] = v + h, v - h
         fd = (float(loss(up)) - float(loss(down))) / (2 * h)
         # 1e-6 relative: four orders above both error terms of the difference quotient
-        assert float(grad[k]) == pytest.approx(fd, rel=1e-6), (k, float(grad[k]), fd)
+        assert float(grad[k]) == pytest.approx(fd, abs=0, rel=1e-6), (k, float(grad[k]), fd)
 
 
 # ======================================================================================= predict()
@@ -558,7 +558,7 @@ def test_predict_band_closed_form_for_a_newtonian_fit():
     value, lo, hi = weighted.predict(PRESSURES)
     half = scipy.stats.norm.ppf(0.975) * 0.03 / math.sqrt(n)
     np.testing.assert_allclose(np.log(hi / value), half, rtol=1e-8)
-    assert weighted.stderr["eta"] == pytest.approx(weighted.params["eta"] * 0.03 / math.sqrt(n), rel=1e-8)
+    assert weighted.stderr["eta"] == pytest.approx(weighted.params["eta"] * 0.03 / math.sqrt(n), abs=0, rel=1e-8)
 
 
 @pytest.mark.slow

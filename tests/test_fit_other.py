@@ -132,7 +132,7 @@ def test_rotational_warns_when_the_plateau_is_missing():
     # is several standard errors of ln m at 3 % noise on 13 points)
     assert abs(result.params["alpha"] - truth["alpha"]) <= 4 * result.stderr["alpha"]
     m = result.params["eta0"] * result.params["K"] ** -result.params["alpha"]
-    assert m == pytest.approx(truth["eta0"] * truth["K"] ** -truth["alpha"], rel=0.05)
+    assert m == pytest.approx(truth["eta0"] * truth["K"] ** -truth["alpha"], abs=0, rel=0.05)
 
 
 def test_rotational_warns_when_the_power_law_region_is_missing():
@@ -151,7 +151,7 @@ def test_rotational_warns_when_the_power_law_region_is_missing():
     # what is determined is the plateau viscosity, the geometric mean of the data (3 % / √13 → 4 standard
     # errors ≈ 3.3 %), whichever degenerate fit the optimiser found (K γ̇ → 0, or α → 0 with η0 doubled)
     plateau = np.exp(np.mean(np.log(result.ink.viscosity(rate))))
-    assert plateau == pytest.approx(CROSS["eta0"], rel=0.04)
+    assert plateau == pytest.approx(CROSS["eta0"], abs=0, rel=0.04)
 
 
 @pytest.mark.slow

@@ -163,8 +163,8 @@ def test_baseline_fit(tilt, exponent):
     assert sigma < 2e-9
     assert abs(pre.contact_point - CONTACT) < 5 * sigma + 3e-12
     results = pre.steps[-1][2]
-    assert results["amplitude"] == pytest.approx(amplitude, rel=0.05)
-    assert results["rms"] == pytest.approx(NOISE, rel=0.1)
+    assert results["amplitude"] == pytest.approx(amplitude, abs=0, rel=0.05)
+    assert results["rms"] == pytest.approx(NOISE, abs=0, rel=0.1)
     assert abs(curve.tip_position[results["index"]] - pre.contact_point) <= 0.75e-9  # nearest point: dz/2
 
 
@@ -249,7 +249,7 @@ def test_real_files_read(real_curves, path, options, count, length, spring_const
         assert np.all(np.isfinite(curve.tip_position)) and np.all(np.isfinite(curve.force))
         assert curve.time is None or (curve.time.shape == (length,) and np.all(np.isfinite(curve.time)))
         meta = curve.metadata
-        assert meta["spring_constant"] == pytest.approx(spring_constant, rel=1e-12)
+        assert meta["spring_constant"] == pytest.approx(spring_constant, abs=0, rel=1e-12)
         assert (
             meta["index"] == index and meta["path"] == str(path) and meta["imaging_mode"] == "force-distance"
         )
@@ -340,7 +340,7 @@ def test_baseline_fit_is_nanites_unweighted_hertz_fit(entry):
     # scan the approach up to its force maximum, which drops the workshop curve's last point, and split the
     # Igor curve at the lowest tip position, 5 points from nanite's turning point: 3e-4 and 2e-4 in E there.
     same_points = entry["file"].endswith(".jpk-force")
-    assert modulus == pytest.approx(nanite["E"], rel=1e-4 if same_points else 1e-3)
+    assert modulus == pytest.approx(nanite["E"], abs=0, rel=1e-4 if same_points else 1e-3)
     assert abs(pre.contact_point - nanite["contact_point_raw"]) < 1e-3 * depth
 
 

@@ -70,8 +70,8 @@ def test_material_constants():
     assert float(m.mu) == pytest.approx(0.337838, abs=5e-7)
     assert float(m.kappa) == pytest.approx(8.33333, abs=5e-6)
     assert float(m.kappa / m.mu) == pytest.approx(24.6667, abs=5e-5)
-    assert float(m.mu1) == pytest.approx(0.25 * float(m.mu), rel=1e-15)
-    assert float(m.mu2) == pytest.approx(0.75 * float(m.mu), rel=1e-15)
+    assert float(m.mu1) == pytest.approx(0.25 * float(m.mu), abs=0, rel=1e-15)
+    assert float(m.mu2) == pytest.approx(0.75 * float(m.mu), abs=0, rel=1e-15)
     for nu, ratio in ((0.45, 9.667), (0.49, 49.667), (0.499, 499.67)):
         mat = he.NeoHookean(E=3.0, nu=nu)
         assert float(mat.kappa / mat.mu) == pytest.approx(ratio, abs=5e-3)
@@ -107,7 +107,7 @@ def test_identity_and_rigid_motion(coarse, jitted):
         assert abs(float(jitted["energy"](Y, coarse, mat))) < 1e-12
         assert float(jnp.max(jnp.abs(jitted["forces"](Y, coarse, mat)))) < 1e-12 * h**2
         assert float(jnp.max(jnp.abs(jitted["closed"](Y, coarse, mat)))) < 1e-12 * h**2
-        assert float(he.volume(Y, coarse)) == pytest.approx(float(jnp.sum(coarse.volume)), rel=1e-13)
+        assert float(he.volume(Y, coarse)) == pytest.approx(float(jnp.sum(coarse.volume)), abs=0, rel=1e-13)
 
 
 # ---------------------------------------------------------------------- §9.1.2 forces, FD, net torque
@@ -137,7 +137,7 @@ def test_forces_match_finite_differences(coarse, deformed, jitted):
         w_minus = float(jitted["energy"](Y - eps * v, coarse, mat))
         fd = -(w_plus - w_minus) / (2 * eps)
         # central difference: truncation ~ eps² W''' ~ 1e-12 relative, cancellation ~ 1e-16 W / eps ~ 1e-9
-        assert float(jnp.sum(f * v)) == pytest.approx(fd, rel=1e-6)
+        assert float(jnp.sum(f * v)) == pytest.approx(fd, abs=0, rel=1e-6)
 
 
 @pytest.mark.slow
@@ -182,9 +182,9 @@ def test_energy_scalings(coarse, deformed, jitted):
     Y, mat = deformed
     W = float(jitted["energy"](Y, coarse, mat))
     doubled = he.MooneyRivlin(E=2.0 * mat.E, nu=mat.nu, w=mat.w)
-    assert float(jitted["energy"](Y, coarse, doubled)) == pytest.approx(2.0 * W, rel=1e-14)
+    assert float(jitted["energy"](Y, coarse, doubled)) == pytest.approx(2.0 * W, abs=0, rel=1e-14)
     dW_dE = jax.grad(lambda E: he.total_energy(Y, coarse, he.MooneyRivlin(E, mat.nu, mat.w)))(mat.E)
-    assert float(jnp.sum(dW_dE * mat.E)) == pytest.approx(W, rel=1e-12)
+    assert float(jnp.sum(dW_dE * mat.E)) == pytest.approx(W, abs=0, rel=1e-12)
     L = 7.5e-6
     big = mesh.reference_geometry(mesh.default_sphere(0.3).scaled(L))
     np.testing.assert_allclose(
@@ -281,8 +281,8 @@ def test_linear_limit_recovers_E_and_nu(w, nu):
     lam, sigma = _uniaxial_stress_state(he.MooneyRivlin(E=E, nu=nu, w=w), jnp.asarray(strain))
     assert abs(float(sigma[2, 2])) < 1e-14 * E and abs(float(sigma[1, 1])) < 1e-14 * E
     # second-order terms are O(strain) = 1e-5 relative; spec §9.1.4 asks for 1e-4
-    assert float(sigma[0, 0]) / strain == pytest.approx(E, rel=1e-4)
-    assert -(float(lam) - 1.0) / strain == pytest.approx(nu, rel=1e-4)
+    assert float(sigma[0, 0]) / strain == pytest.approx(E, abs=0, rel=1e-4)
+    assert -(float(lam) - 1.0) / strain == pytest.approx(nu, abs=0, rel=1e-4)
 
 
 # --------------------------------------------------------------------------- §9.1.5 thesis eq 3.40
@@ -376,7 +376,7 @@ def test_von_mises_small_D_slopes_and_gradient():
     for kind, slope in (("oblate", 4.0), ("prolate", 4.0), ("shear", 2.0 * math.sqrt(3.0))):
         F = jnp.diag(jnp.asarray(_stretches(kind, D)))
         vm = float(he.von_mises(he.cauchy_stress(material_mu1(0.5), F)))
-        assert vm / D == pytest.approx(slope, rel=1e-5)  # O(D) corrections
+        assert vm / D == pytest.approx(slope, abs=0, rel=1e-5)  # O(D) corrections
     g = jax.grad(lambda s: he.von_mises(s))(jnp.zeros((3, 3)))
     assert bool(jnp.all(jnp.isfinite(g)))
     assert float(he.von_mises(jnp.eye(3) * 5.0)) == 0.0  # pure pressure has no von Mises stress
@@ -390,7 +390,7 @@ def test_cell_stress_homogeneous(coarse):
     expected = float(he.von_mises(he.cauchy_stress(mat, jnp.asarray(F))))
     for weighting in ("reference", "current"):
         assert float(he.cell_stress(Y, coarse, mat, weighting=weighting)) == pytest.approx(
-            expected, rel=1e-12
+            expected, abs=0, rel=1e-12
         )
     with pytest.raises(ValueError, match="weighting"):
         he.cell_stress(Y, coarse, mat, weighting="deformed")
@@ -430,7 +430,7 @@ def test_taylor_undeformed_and_gradient(fine, jitted):
     v = rng.normal(size=Y.shape)
     eps = 1e-6
     fd = (float(taylor(Y + eps * v, fine)) - float(taylor(Y - eps * v, fine))) / (2 * eps)
-    assert float(jnp.sum(g * v)) == pytest.approx(fd, rel=1e-6)
+    assert float(jnp.sum(g * v)) == pytest.approx(fd, abs=0, rel=1e-6)
 
 
 def test_strain_measures(coarse):
@@ -438,8 +438,8 @@ def test_strain_measures(coarse):
     Y = X * np.array([1.3, 0.9, 0.8])
     # oracle: brute-force maximum over all vertex pairs in numpy (the surface hull contains the maximiser)
     brute = np.sqrt(np.max(np.sum((Y[:, None] - Y[None]) ** 2, axis=-1)))
-    assert float(he.max_diameter(Y, coarse)) == pytest.approx(brute, rel=1e-14)
-    assert float(he.net_strain(Y, coarse, 2.0)) == pytest.approx((brute - 2.0) / 2.0, rel=1e-13)
+    assert float(he.max_diameter(Y, coarse)) == pytest.approx(brute, abs=0, rel=1e-14)
+    assert float(he.net_strain(Y, coarse, 2.0)) == pytest.approx((brute - 2.0) / 2.0, abs=0, rel=1e-13)
     np.testing.assert_allclose(he.extents(Y, coarse), np.ptp(Y, axis=0), rtol=1e-15)
     ex, er = he.bullet_strains(Y, coarse, 1.0, axis=0)
     assert float(ex) == pytest.approx(np.ptp(Y[:, 0]) / 2.0) and float(er) == pytest.approx(
@@ -468,7 +468,7 @@ def test_nucleus_equivalent_modulus_table():
         np.testing.assert_allclose(he.nucleus_equivalent_modulus(1.0, gamma, lam), row, atol=5.01e-4)
     for gamma, value in ((10, 2.125), (2, 1.125), (20, 3.375)):
         assert float(he.nucleus_equivalent_modulus(200.0, gamma, 0.5)) == pytest.approx(
-            200.0 * value, rel=1e-15
+            200.0 * value, abs=0, rel=1e-15
         )
     with pytest.raises(ValueError, match="radius_ratio"):
         he.nucleus_equivalent_modulus(1.0, 2.0, 1.5)
@@ -480,8 +480,8 @@ def test_homogeneous_equivalent_on_meshes(fine):
     E = he.per_region(g, (1.0, 10.0))
     fraction = float(jnp.sum(jnp.where(g.region == 1, g.volume, 0.0)) / jnp.sum(g.volume))
     # eq 3 on the mesh is eq 2 with the mesh's volume fraction (exact), close to λ³ = 1/8 (faceting, §10.12)
-    assert float(he.homogeneous_equivalent_modulus(g, E)) == pytest.approx(1 + 9 * fraction, rel=1e-14)
-    assert float(he.homogeneous_equivalent_modulus(g, E)) == pytest.approx(2.125, rel=0.02)
+    assert float(he.homogeneous_equivalent_modulus(g, E)) == pytest.approx(1 + 9 * fraction, abs=0, rel=1e-14)
+    assert float(he.homogeneous_equivalent_modulus(g, E)) == pytest.approx(2.125, abs=0, rel=0.02)
     # random U[1, 10] per tetrahedron: expectation 5.5; std of the volume-weighted mean = (9/√12)·|V|₂/ΣV
     rng = np.random.default_rng(12195)
     gamma = rng.uniform(1.0, 10.0, fine.n_tetrahedra)
@@ -587,7 +587,7 @@ def test_inverted_elements_on_mesh(coarse):
             jnp.asarray(Y)
         ).block_until_ready()
     ok = jax.jit(lambda y: he.check_mesh_state(y, coarse, throw=True).min_jacobian)(jnp.asarray(X))
-    assert float(ok) == pytest.approx(1.0, rel=1e-12)
+    assert float(ok) == pytest.approx(1.0, abs=0, rel=1e-12)
 
 
 @pytest.mark.slow

@@ -229,7 +229,7 @@ def test_uniform_force_accelerates_a_periodic_box_exactly():
         np.asarray(u), (7.5 * force)[:, None, None, None] * np.ones((3, 3, 4, 2)), rtol=1e-11
     )
     # diagnostics describe the states entering the steps: the last one had u = 6.5 F
-    assert float(info.max_speed) == pytest.approx(6.5 * np.linalg.norm(force), rel=1e-9)
+    assert float(info.max_speed) == pytest.approx(6.5 * np.linalg.norm(force), abs=0, rel=1e-9)
 
 
 # ============================================================================================ strain rate
@@ -394,11 +394,11 @@ def test_relaxation_time_floor_is_the_exact_clipped_solution():
     rate, tau, tau_free = _solve(ink, p, jnp.ones(3), 0.52, 10.0, 6)
     tau, tau_free, rate = map(np.asarray, (tau, tau_free, rate))
     assert tau_free[-1] < 0.52 and tau[-1] == 0.52  # clipped at the floor
-    assert rate[-1] == pytest.approx(1e-1 / 0.52, rel=1e-14)  # γ̇ clip(τ) = P holds exactly
+    assert rate[-1] == pytest.approx(1e-1 / 0.52, abs=0, rel=1e-14)  # γ̇ clip(τ) = P holds exactly
     # the clipped relation γ̇·max(τ(γ̇), τ_min) = P has this root: check the residual at the answer
     residual = rate[-1] * max(0.5 + float(ink.viscosity(rate[-1])) / lbm.CS2, 0.52) - 1e-1
     assert abs(residual) < 1e-15
-    assert tau[0] == pytest.approx(0.5 + float(ink.viscosity(rate[0])) / lbm.CS2, rel=1e-13)
+    assert tau[0] == pytest.approx(0.5 + float(ink.viscosity(rate[0])) / lbm.CS2, abs=0, rel=1e-13)
     # zero stress gives the zero-shear relaxation time, with a finite gradient
     rate0, tau0, _ = _solve(ink, jnp.zeros(1), jnp.ones(1), 0.52, 10.0, 4)
     assert float(rate0[0]) == 0.0 and float(tau0[0]) == pytest.approx(0.5 + 0.2 / lbm.CS2)
@@ -433,7 +433,7 @@ def test_walls_and_free_slip_conserve_mass_exactly():
     m0 = float(np.asarray(f0)[:, fluid].sum())
     m1 = float(np.asarray(f)[:, fluid].sum())
     # every outgoing population is claimed by exactly one incoming link: exact up to round-off
-    assert m1 == pytest.approx(m0, rel=1e-13)
+    assert m1 == pytest.approx(m0, abs=0, rel=1e-13)
 
 
 @pytest.mark.slow
@@ -449,7 +449,7 @@ def test_free_slip_pipe_conserves_axial_momentum():
     pz0 = float(np.sum(0.02 * fl))
     pz = float(np.sum(np.asarray(rho * u[2])[fl]))
     # the specular rule never transfers momentum along the axis; a no-slip pipe would lose most of it
-    assert pz == pytest.approx(pz0, rel=1e-11)
+    assert pz == pytest.approx(pz0, abs=0, rel=1e-11)
     assert np.all(np.isfinite(np.asarray(f)))
 
 
@@ -485,8 +485,8 @@ def test_velocity_inlet_and_pressure_outlet_fix_flux_and_density():
     flux_in, flux_out = float(np.sum(j[1][fl[1]])), float(np.sum(j[-2][fl[-2]]))
     # (the node momentum Σ ρu differs from the plane flux by the collision change of the populations that
     # leave through the plane, ~2e-6 relative here)
-    assert flux_in == pytest.approx(injected, rel=2e-5)
-    assert flux_out == pytest.approx(flux_in, rel=2e-5)  # mass conservation along the contraction
+    assert flux_in == pytest.approx(injected, abs=0, rel=2e-5)
+    assert flux_out == pytest.approx(flux_in, abs=0, rel=2e-5)  # mass conservation along the contraction
     # the anti-bounce-back outlet holds the density at the half-way plane at ρ_out, up to the O(u²) dynamic
     # pressure (u ≈ 0.015 here: 3u²/2 ≈ 3e-4); extrapolate the last two layers to the plane
     rho_last, rho_before = (float(np.mean(rho[k][fl[k]])) for k in (-2, -3))
@@ -600,8 +600,8 @@ def test_step_jit_vmap_grad():
     g_tau, g_force = jax.jit(jax.grad(loss, argnums=(0, 1)))(0.8, force)
     fd_tau = _central_difference(lambda t: loss(t, force), 0.8, 1e-4)
     fd_fx = _central_difference(lambda a: loss(0.8, jnp.array([a, 0.0])), 1e-3, 1e-5)
-    assert float(g_tau) == pytest.approx(float(fd_tau), rel=1e-6)
-    assert float(g_force[0]) == pytest.approx(float(fd_fx), rel=1e-6)
+    assert float(g_tau) == pytest.approx(float(fd_tau), abs=0, rel=1e-6)
+    assert float(g_force[0]) == pytest.approx(float(fd_fx), abs=0, rel=1e-6)
 
 
 @pytest.mark.slow
@@ -679,8 +679,8 @@ def test_diagnostics_result_under_jit_and_vmap():
 def test_units_round_trip_and_viscosity_mapping():
     units = lbm.LatticeUnits.from_viscosity(1.333e-6, 10.0, 1000.0, relaxation_time=1.0, stokes_scale=1e4)
     # S-91 with the rescaling: Δt = c_s²(τ − ½)Δx²ρ r/η
-    assert units.dt == pytest.approx((1 / 3) * 0.5 * 1.333e-6**2 * 1000.0 * 1e4 / 10.0, rel=1e-14)
-    assert units.relaxation_time(10.0) == pytest.approx(1.0, rel=1e-13)
+    assert units.dt == pytest.approx((1 / 3) * 0.5 * 1.333e-6**2 * 1000.0 * 1e4 / 10.0, abs=0, rel=1e-14)
+    assert units.relaxation_time(10.0) == pytest.approx(1.0, abs=0, rel=1e-13)
     for quantity in (
         "length",
         "time",
@@ -692,12 +692,12 @@ def test_units_round_trip_and_viscosity_mapping():
         "force",
         "flow_rate",
     ):
-        assert units.to_physical(units.to_lattice(2.5, quantity), quantity) == pytest.approx(2.5, rel=1e-14)
+        assert units.to_physical(units.to_lattice(2.5, quantity), quantity) == pytest.approx(2.5, abs=0, rel=1e-14)
     # stresses are divided by r, kinematics are not
     assert units.to_lattice(1.0, "stress") == pytest.approx(
-        units.dt**2 / (1000.0 * units.dx**2) / 1e4, rel=1e-14
+        units.dt**2 / (1000.0 * units.dx**2) / 1e4, abs=0, rel=1e-14
     )
-    assert units.to_lattice(5e-3, "velocity") == pytest.approx(5e-3 * units.dt / units.dx, rel=1e-14)
+    assert units.to_lattice(5e-3, "velocity") == pytest.approx(5e-3 * units.dt / units.dx, abs=0, rel=1e-14)
     with pytest.raises(ValueError, match="quantity"):
         units.to_lattice(1.0, "temperature")
     with pytest.raises(ValueError, match="stokes_scale"):
@@ -729,13 +729,13 @@ def test_units_report_and_check():
     ink = R.Cross(eta0=10.0, K=0.05, alpha=0.75)
     units = lbm.LatticeUnits.for_creeping_flow(1.333e-6, 10.0, velocity=5e-3, length=50e-6, reynolds=0.005)
     rep = units.report(velocity=5e-3, length=50e-6, ink=ink, shear_rate_max=604.0)
-    assert rep.reynolds == pytest.approx(0.005, rel=1e-12)
+    assert rep.reynolds == pytest.approx(0.005, abs=0, rel=1e-12)
     eta_w = float(ink.viscosity(604.0))
-    assert rep.reynolds_max == pytest.approx(0.005 * 10.0 / eta_w, rel=1e-12)
-    assert rep.reynolds_physical == pytest.approx(1000 * 5e-3 * 50e-6 / 10.0, rel=1e-12)
+    assert rep.reynolds_max == pytest.approx(0.005 * 10.0 / eta_w, abs=0, rel=1e-12)
+    assert rep.reynolds_physical == pytest.approx(1000 * 5e-3 * 50e-6 / 10.0, abs=0, rel=1e-12)
     # τ(γ̇) = ½ + (τ0 − ½) η/η0: τ0 = 1 at γ̇ = 0, and the Cross value at the wall rate
-    assert rep.relaxation_time_range == pytest.approx((0.5 + 0.5 * eta_w / 10.0, 1.0), rel=1e-12)
-    assert rep.mach == pytest.approx(units.to_lattice(5e-3, "velocity") / np.sqrt(1 / 3), rel=1e-12)
+    assert rep.relaxation_time_range == pytest.approx((0.5 + 0.5 * eta_w / 10.0, 1.0), abs=0, rel=1e-12)
+    assert rep.mach == pytest.approx(units.to_lattice(5e-3, "velocity") / np.sqrt(1 / 3), abs=0, rel=1e-12)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         units.check(velocity=5e-3, length=50e-6, ink=ink, shear_rate_max=604.0)

@@ -80,13 +80,13 @@ def test_sphere_geometry(spheres, h):
     p0, p1, p2 = (m.points[faces[:, i]] for i in range(3))
     v_surface = np.sum(np.einsum("ij,ij->i", p0, np.cross(p1 - p0, p2 - p0))) / 6.0
     v_tets = float(np.sum(g.volume))
-    assert v_surface == pytest.approx(v_tets, rel=1e-12)
+    assert v_surface == pytest.approx(v_tets, abs=0, rel=1e-12)
     # Euler's formula for a closed genus-0 triangulated surface: V − E + F = 2, with 3F = 2E
     n_faces = faces.shape[0]
     assert surface.size - 3 * n_faces // 2 + n_faces == 2 and n_faces % 2 == 0
     # inscribed polyhedron: smaller than the sphere; deficit below 3 × the largest sagitta h²/(2R) per unit R
     q = mesh.quality(m)
-    assert q.mesh_volume == pytest.approx(v_tets, rel=1e-14)
+    assert q.mesh_volume == pytest.approx(v_tets, abs=0, rel=1e-14)
     assert -1.5 * h**2 < q.volume_error < 0.0
     assert q.exact_volume == pytest.approx(4.0 / 3.0 * math.pi)
     assert 0.25 < q.min_quality < q.mean_quality < 1.0
@@ -119,7 +119,7 @@ def test_scaled(spheres):
     m = spheres[0.3]
     big = m.scaled(2.5)
     assert big.exact_volume == pytest.approx(m.exact_volume * 2.5**3)
-    assert mesh.quality(big).mesh_volume == pytest.approx(mesh.quality(m).mesh_volume * 2.5**3, rel=1e-13)
+    assert mesh.quality(big).mesh_volume == pytest.approx(mesh.quality(m).mesh_volume * 2.5**3, abs=0, rel=1e-13)
     assert mesh.quality(big).volume_error == pytest.approx(mesh.quality(m).volume_error, abs=1e-13)
     with pytest.raises(ValueError, match="factor"):
         mesh.scaled(m, -1.0)
@@ -241,6 +241,6 @@ def test_read_native_gmsh_file_with_physical_groups(tmp_path):
     m = mesh.read(path)
     q = mesh.quality(m)
     # the named groups decide the tags (not their numbers): the inclusion volume is close to (4/3)π 0.5³
-    assert q.region_volumes[1] == pytest.approx(4.0 / 3.0 * math.pi * 0.125, rel=0.1)
+    assert q.region_volumes[1] == pytest.approx(4.0 / 3.0 * math.pi * 0.125, abs=0, rel=0.1)
     assert q.region_volumes[0] > 5 * q.region_volumes[1]
     assert np.all(np.linalg.det(mesh.shape_matrices(m.points, m.tetrahedra)) > 0)

@@ -57,7 +57,7 @@ def test_exact_against_mpmath_reference(name):
     fields = ("pressure_gradient",) + FIELDS
     for field in fields:
         if field in case:
-            assert float(getattr(sol, field)) == pytest.approx(float(case[field]), rel=1e-12), field
+            assert float(getattr(sol, field)) == pytest.approx(float(case[field]), abs=0, rel=1e-12), field
     if "profile" in case:
         prof = case["profile"]
         r = np.array([float(x) for x in prof["r_over_A"]]) * float(case["radius"])
@@ -96,16 +96,16 @@ def test_fig2_closed_forms():
     rate = np.where(r > 0, -1 / (2 * eta0 / (G * r_safe) + K), 0.0)
     # rel 1e-12 (issue target). The closed forms have cancellations of ~1e2 near the limit stress, so they are
     # themselves good to ~1e-14.
-    assert float(sol.flow_rate) == pytest.approx(q, rel=1e-12)
-    assert float(sol.mean_shear_rate) == pytest.approx(mean_rate, rel=1e-12)
-    assert float(sol.wall_shear_rate) == pytest.approx(39.0, rel=1e-12)
-    assert float(sol.mean_viscosity) == pytest.approx(eta0 + K * G * A / 3, rel=1e-12)  # = 35
+    assert float(sol.flow_rate) == pytest.approx(q, abs=0, rel=1e-12)
+    assert float(sol.mean_shear_rate) == pytest.approx(mean_rate, abs=0, rel=1e-12)
+    assert float(sol.wall_shear_rate) == pytest.approx(39.0, abs=0, rel=1e-12)
+    assert float(sol.mean_viscosity) == pytest.approx(eta0 + K * G * A / 3, abs=0, rel=1e-12)  # = 35
     np.testing.assert_allclose(sol.velocity(r), u, rtol=1e-12)
     np.testing.assert_allclose(sol.shear_rate(r), rate, rtol=1e-12, atol=1e-300)
     np.testing.assert_allclose(sol.viscosity(r), eta0 + K * G * r / 2, rtol=1e-12)  # η(r) linear in r
     # spec table values (11 digits printed)
-    assert float(sol.u_max) == pytest.approx(2.7834661068e-4, rel=1e-10)
-    assert float(sol.mean_shear_rate) == pytest.approx(4.7096740652, rel=1e-10)
+    assert float(sol.u_max) == pytest.approx(2.7834661068e-4, abs=0, rel=1e-10)
+    assert float(sol.mean_shear_rate) == pytest.approx(4.7096740652, abs=0, rel=1e-10)
 
 
 @pytest.mark.parametrize("n", [1.0, 0.6, 0.4, 0.2, 0.05])
@@ -119,36 +119,36 @@ def test_power_law_closed_forms(n):
     r = np.linspace(0, A, 7)
     u = u_max * (1 - (r / A) ** (1 + 1 / n))
     sol = pipe.solve(ink, A, pressure_gradient=G)
-    assert float(sol.u_max) == pytest.approx(u_max, rel=1e-13)
-    assert float(sol.flow_rate) == pytest.approx(q, rel=1e-13)
-    assert float(sol.u_avg) == pytest.approx(u_max * (n + 1) / (3 * n + 1), rel=1e-13)  # (3.16)
+    assert float(sol.u_max) == pytest.approx(u_max, abs=0, rel=1e-13)
+    assert float(sol.flow_rate) == pytest.approx(q, abs=0, rel=1e-13)
+    assert float(sol.u_avg) == pytest.approx(u_max * (n + 1) / (3 * n + 1), abs=0, rel=1e-13)  # (3.16)
     np.testing.assert_allclose(sol.velocity(r), u, rtol=1e-13, atol=1e-14 * u_max)
     # corrected (3.18) inverts (3.17)
     back = pipe.solve(ink, A, flow_rate=q)
-    assert float(back.pressure_gradient) == pytest.approx(G, rel=1e-13)
+    assert float(back.pressure_gradient) == pytest.approx(G, abs=0, rel=1e-13)
     if n >= 0.2:
         # piecewise: the wall interval is a power law identical to the ink; only the Newtonian core below
         # Γ̇_first = 1e-6 1/s differs, at radii ~1e-12 m: rel 1e-12
         pw = pipe.solve(
             ink, A, pressure_gradient=G, method="piecewise", intervals=20, shear_rate_range=(1e-6, 1e12)
         )
-        assert float(pw.u_max) == pytest.approx(u_max, rel=1e-12)
-        assert float(pw.flow_rate) == pytest.approx(q, rel=1e-12)
+        assert float(pw.u_max) == pytest.approx(u_max, abs=0, rel=1e-12)
+        assert float(pw.flow_rate) == pytest.approx(q, abs=0, rel=1e-12)
 
 
 def test_power_law_spec_values():
     sol = pipe.solve(R.PowerLaw(m=2.0, n=0.4), 1e-4, pressure_gradient=-1e7)
-    assert float(sol.u_max) == pytest.approx(28.2346, rel=5e-6)  # printed to 6 digits
-    assert float(sol.flow_rate) == pytest.approx(5.64465e-7, rel=5e-6)
-    assert float(sol.wall_shear_rate) == pytest.approx(9.88212e5, rel=5e-6)
+    assert float(sol.u_max) == pytest.approx(28.2346, abs=0, rel=5e-6)  # printed to 6 digits
+    assert float(sol.flow_rate) == pytest.approx(5.64465e-7, abs=0, rel=5e-6)
+    assert float(sol.wall_shear_rate) == pytest.approx(9.88212e5, abs=0, rel=5e-6)
 
 
 def test_newtonian_poiseuille():
     eta, A, G = 0.7, 3e-4, -2e4
     sol = pipe.solve(R.Newtonian(eta=eta), A, pressure_gradient=G)
-    assert float(sol.u_max) == pytest.approx(-G * A**2 / (4 * eta), rel=1e-14)  # (3.3)
-    assert float(sol.flow_rate) == pytest.approx(-np.pi * G * A**4 / (8 * eta), rel=1e-14)
-    assert float(sol.mean_viscosity) == pytest.approx(eta, rel=1e-14)
+    assert float(sol.u_max) == pytest.approx(-G * A**2 / (4 * eta), abs=0, rel=1e-14)  # (3.3)
+    assert float(sol.flow_rate) == pytest.approx(-np.pi * G * A**4 / (8 * eta), abs=0, rel=1e-14)
+    assert float(sol.mean_viscosity) == pytest.approx(eta, abs=0, rel=1e-14)
     r = np.linspace(0, A, 5)
     np.testing.assert_allclose(sol.shear_rate(r), -G * r / (2 * eta), rtol=1e-14)
     np.testing.assert_allclose(
@@ -159,8 +159,8 @@ def test_newtonian_poiseuille():
 def test_exact_generic_path_matches_newtonian_limit():
     """A Cross ink with α = 0 is Newtonian with η = (η0 + η∞)/2 but goes through the generic quadrature."""
     sol = pipe.solve(R.Cross(eta0=10.0, K=0.05, alpha=0.0), 50e-6, pressure_gradient=-8e7)
-    assert float(sol.flow_rate) == pytest.approx(np.pi * 8e7 * (50e-6) ** 4 / (8 * 5.0), rel=1e-13)
-    assert float(sol.mean_viscosity) == pytest.approx(5.0, rel=1e-13)
+    assert float(sol.flow_rate) == pytest.approx(np.pi * 8e7 * (50e-6) ** 4 / (8 * 5.0), abs=0, rel=1e-13)
+    assert float(sol.mean_viscosity) == pytest.approx(5.0, abs=0, rel=1e-13)
 
 
 def test_tabulated_ink_exact_method():
@@ -173,7 +173,7 @@ def test_tabulated_ink_exact_method():
     ref = pipe.solve(R.PowerLaw(m=m, n=n), A, pressure_gradient=G)
     # the Newtonian core (r < r_c ≈ 1e-18 m here) changes Q, u_max, γ̄ by ~(r_c/A)^(2…4): rel 1e-12
     for field in ("flow_rate", "u_max", "wall_shear_rate", "mean_shear_rate"):
-        assert float(getattr(sol, field)) == pytest.approx(float(getattr(ref, field)), rel=1e-12), field
+        assert float(getattr(sol, field)) == pytest.approx(float(getattr(ref, field)), abs=0, rel=1e-12), field
     # the mean viscosity weights the core as r^(2−1/n) = r^-0.5, so it needs the composite closed form:
     beta = -G / 2
     eta_c = m * rate_c ** (n - 1)
@@ -181,7 +181,7 @@ def test_tabulated_ink_exact_method():
     c = (beta / m) ** (1 / n)  # γ̇ = c r^(1/n) outside the core
     p = 3 - 1 / n
     mean_eta = 2 / A**2 * (eta_c * r_c**2 / 2 + beta / c * (A**p - r_c**p) / p)
-    assert float(sol.mean_viscosity) == pytest.approx(mean_eta, rel=1e-12)
+    assert float(sol.mean_viscosity) == pytest.approx(mean_eta, abs=0, rel=1e-12)
 
 
 # ============================================================================ piecewise method (thesis algorithm)
@@ -196,9 +196,9 @@ def test_piecewise_fig2_table():
     ):
         sol = pipe.solve(ink, 1e-4, pressure_gradient=-1.95e6, method="piecewise", intervals=p)
         assert int(sol.table.wall_interval) == k
-        assert float(sol.u_max) == pytest.approx(u_max, rel=5e-6)  # 6 printed digits
-        assert float(sol.flow_rate) == pytest.approx(q, rel=5e-6)
-        assert float(sol.wall_shear_rate) == pytest.approx(rate_w, rel=5e-6)
+        assert float(sol.u_max) == pytest.approx(u_max, abs=0, rel=5e-6)  # 6 printed digits
+        assert float(sol.flow_rate) == pytest.approx(q, abs=0, rel=5e-6)
+        assert float(sol.wall_shear_rate) == pytest.approx(rate_w, abs=0, rel=5e-6)
 
 
 def test_piecewise_tutorial_table():
@@ -215,13 +215,13 @@ def test_piecewise_tutorial_table():
         mean_viscosity=56.470,
     )
     for field, value in expected.items():
-        assert float(getattr(sol, field)) == pytest.approx(value, rel=1e-5), field  # 5–7 printed digits
+        assert float(getattr(sol, field)) == pytest.approx(value, abs=0, rel=1e-5), field  # 5–7 printed digits
     sol = pipe.solve(ink, 1e-4, pressure_gradient=-1e7, method="piecewise", intervals=1000)
     assert int(sol.table.wall_interval) == 583
-    assert float(sol.flow_rate) == pytest.approx(7.288697e-12, rel=1e-6)
-    assert float(sol.u_max) == pytest.approx(4.454610e-4, rel=1e-6)
+    assert float(sol.flow_rate) == pytest.approx(7.288697e-12, abs=0, rel=1e-6)
+    assert float(sol.u_max) == pytest.approx(4.454610e-4, abs=0, rel=1e-6)
     sol = pipe.solve(ink, 1e-4, flow_rate=1e-9, method="piecewise", intervals=100)
-    assert float(sol.pressure_gradient) == pytest.approx(-3.1471e8, rel=2e-4)  # printed "≈ −3.1471e8"
+    assert float(sol.pressure_gradient) == pytest.approx(-3.1471e8, abs=0, rel=2e-4)  # printed "≈ −3.1471e8"
 
 
 def test_piecewise_chitosan():
@@ -240,7 +240,7 @@ def test_piecewise_chitosan():
     ).items():
         # the spec's values come from this algorithm at P = 1000 (piecewise error ~1e-5 vs the exact solution,
         # e.g. mean viscosity 494.47 vs exact 494.4855): 2e-5 relative
-        assert float(getattr(sol, field)) == pytest.approx(value, rel=2e-5), field
+        assert float(getattr(sol, field)) == pytest.approx(value, abs=0, rel=2e-5), field
 
 
 PUB3_TABLE_I = {  # α: −G [Pa/m], σ_max [kPa], σ_avg [kPa], u_max [mm/s], Ṡ_max [1/s], Ṡ_avg [1/s], as printed
@@ -303,7 +303,7 @@ def test_capillary_table_piecewise():
             intervals=150,
             shear_rate_range=(1e-6, 1e8),
         )
-        assert float(sol.flow_rate) == pytest.approx(q, rel=5e-5), kpa  # 5–6 printed digits
+        assert float(sol.flow_rate) == pytest.approx(q, abs=0, rel=5e-5), kpa  # 5–6 printed digits
         # and the piecewise error against the exact solution is <= 1e-3 as the spec states
         exact = pipe.solve(ink, 275.5e-6, pressure_drop=kpa * 1e3, length=28e-3)
         assert abs(float(sol.flow_rate) / float(exact.flow_rate) - 1) < 1e-3
@@ -340,9 +340,9 @@ def test_piecewise_profiles_consistent():
     Q(A) = Q, η = σ/γ̇."""
     ink = R.Cross(eta0=10.0, K=0.05, alpha=0.75)
     sol = pipe.solve(ink, 50e-6, pressure_gradient=-1.74e7, method="piecewise", intervals=300)
-    assert float(sol.velocity(0.0)) == pytest.approx(float(sol.u_max), rel=1e-14)
+    assert float(sol.velocity(0.0)) == pytest.approx(float(sol.u_max), abs=0, rel=1e-14)
     assert float(sol.velocity(50e-6)) == 0.0  # no-slip exactly
-    assert float(sol.partial_flow_rate(50e-6)) == pytest.approx(float(sol.flow_rate), rel=1e-13)
+    assert float(sol.partial_flow_rate(50e-6)) == pytest.approx(float(sol.flow_rate), abs=0, rel=1e-13)
     r = np.linspace(5e-6, 45e-6, 9)
     h = 1e-10
     dudr = (np.asarray(sol.velocity(r + h)) - np.asarray(sol.velocity(r - h))) / (2 * h)
@@ -360,7 +360,7 @@ def test_exact_profiles_consistent():
     np.testing.assert_allclose(-dudr, sol.shear_rate(r), rtol=1e-5)
     grad = jax.vmap(jax.grad(lambda x: sol.velocity(x)))(jnp.asarray(r))
     np.testing.assert_allclose(-grad, sol.shear_rate(r), rtol=1e-12)  # autodiff of u(r) is exact
-    assert float(sol.partial_flow_rate(1e-4)) == pytest.approx(float(sol.flow_rate), rel=1e-13)
+    assert float(sol.partial_flow_rate(1e-4)) == pytest.approx(float(sol.flow_rate), abs=0, rel=1e-13)
 
 
 # ============================================================================ flow-rate input, jit, vmap, grad
@@ -370,12 +370,12 @@ def test_flow_rate_solve_precision_and_iterations():
     ink = R.CarreauYasuda(eta0=1e2, eta_inf=1e-3, K=1e-3, a1=0.3, a2=0.9)
     case = REFERENCE["tutorial_cy_flowrate"]
     sol = pipe.solve(ink, 1e-4, flow_rate=1e-9)
-    assert float(sol.pressure_gradient) == pytest.approx(float(case["pressure_gradient"]), rel=1e-12)
+    assert float(sol.pressure_gradient) == pytest.approx(float(case["pressure_gradient"]), abs=0, rel=1e-12)
     assert int(sol.iterations) <= 10  # "a handful": Newton from the apparent-viscosity guess
     for q in (1e-20, 1e-15, 1e-9, 1e-3):
         s = pipe.solve(ink, 1e-4, flow_rate=q)
         back = pipe.solve(ink, 1e-4, pressure_gradient=s.pressure_gradient)
-        assert float(back.flow_rate) == pytest.approx(q, rel=1e-13)
+        assert float(back.flow_rate) == pytest.approx(q, abs=0, rel=1e-13)
 
 
 CROSS = R.Cross(eta0=6.8, K=1 / 27.9, alpha=0.78, eta_inf=1e-3)
@@ -475,7 +475,7 @@ def test_piecewise_wall_outside_range_is_flagged():
     assert int(low.table.wall_interval) == 0 and int(high.table.wall_interval) == 101
     # k = 0: Newtonian Poiseuille with η̃(Γ̇_first) (pipe.md §2.9)
     eta = float(ink.viscosity(1e-6))
-    assert float(low.flow_rate) == pytest.approx(np.pi * 1e-3 * (50e-6) ** 4 / (8 * eta), rel=1e-13)
+    assert float(low.flow_rate) == pytest.approx(np.pi * 1e-3 * (50e-6) ** 4 / (8 * eta), abs=0, rel=1e-13)
     assert np.isfinite(float(high.flow_rate))
     ok = pipe.solve(ink, 50e-6, pressure_gradient=-1.74e7, method="piecewise")
     assert not bool(ok.beyond_range)
@@ -495,7 +495,7 @@ def test_near_zero_flow_rate():
         sol = pipe.solve(ink, 1e-4, flow_rate=1e-25)
         eta0 = float(ink.eta0)
         # Newtonian plateau: Q = πβA⁴/(4η0)
-        assert float(-sol.pressure_gradient) == pytest.approx(8 * eta0 * 1e-25 / (np.pi * 1e-16), rel=1e-9)
+        assert float(-sol.pressure_gradient) == pytest.approx(8 * eta0 * 1e-25 / (np.pi * 1e-16), abs=0, rel=1e-9)
 
 
 # ============================================================================ bad input

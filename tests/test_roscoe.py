@@ -915,8 +915,8 @@ def test_cli_capillary_table_and_json(capsys):
     assert result["inputs"] == {"w": 0.7, "viscosity_ratio": 1.0}
     expected = roscoe.steady_shear(jnp.array([0.5, 1.0]), 0.7)
     for row, k in zip(result["states"], range(2), strict=True):
-        assert row["stretches"] == pytest.approx(np.asarray(expected.stretches[k]).tolist(), rel=1e-14)
-        assert row["von_mises"] == pytest.approx(float(expected.von_mises[k]), rel=1e-14)
+        assert row["stretches"] == pytest.approx(np.asarray(expected.stretches[k]).tolist(), abs=0, rel=1e-14)
+        assert row["von_mises"] == pytest.approx(float(expected.von_mises[k]), abs=0, rel=1e-14)
         assert row["status"] == 0 and row["converged"] is True
     assert _cli("roscoe", "--ca", "0.5,1.2", "--w", "0", "--json") == 0
     rows = json.loads(capsys.readouterr().out)["states"]
@@ -930,15 +930,15 @@ def test_cli_stress_and_printing_modes(capsys, tmp_path):
         == 0
     )
     rows = json.loads(capsys.readouterr().out)["states"]
-    assert rows[0]["von_mises_stress"] == pytest.approx(1818.64, rel=1e-5)
-    assert rows[0]["tank_treading_frequency"] == pytest.approx(-33.136, rel=1e-4)
+    assert rows[0]["von_mises_stress"] == pytest.approx(1818.64, abs=0, rel=1e-5)
+    assert rows[0]["tank_treading_frequency"] == pytest.approx(-33.136, abs=0, rel=1e-4)
     plot = tmp_path / "nozzle.png"
     argv = ["roscoe", "--model", "cross", "--eta0", "10", "--K", "0.05", "--alpha", "0.6", "--radius", "50um",
             "--pressure-gradient=-2.54e7", "--mu", "1kPa", "--cell-radius", "8um", "--max-offset", "36um"]  # fmt: skip
     assert _cli(*argv, "--json", "--plot", str(plot)) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["maximum_cell_stress"]["von_mises_stress"] == pytest.approx(1744.08, rel=1e-5)
-    assert result["maximum_cell_stress"]["radial_position"] == pytest.approx(36e-6, rel=1e-15)
+    assert result["maximum_cell_stress"]["von_mises_stress"] == pytest.approx(1744.08, abs=0, rel=1e-5)
+    assert result["maximum_cell_stress"]["radial_position"] == pytest.approx(36e-6, abs=0, rel=1e-15)
     assert len(result["profile"]) == _cli_roscoe.DEFAULT_NOZZLE_POINTS
     assert result["exit_elongation"]["branch"] == "compressive" and result["exit_elongation"]["converged"]
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -54,12 +54,12 @@ def test_parse_quantity_exact(text, unit, expected):
 def test_parse_quantity_non_decimal(text, expected):
     unit = "s" if text.endswith(" s") else "m^3/s"
     # rel 1e-15: the reference itself is rounded twice (product and quotient of floats)
-    assert parse_quantity(text, unit, "x") == pytest.approx(expected, rel=1e-15)
+    assert parse_quantity(text, unit, "x") == pytest.approx(expected, abs=0, rel=1e-15)
 
 
 def test_power_law_consistency_unit():
     assert parse_quantity("10 Pa*s^0.5", "Pa*s^0.5", "m") == 10.0
-    assert parse_quantity("10 Pa*min^0.5", "Pa*s^0.5", "m") == pytest.approx(10.0 * 60**0.5, rel=1e-15)
+    assert parse_quantity("10 Pa*min^0.5", "Pa*s^0.5", "m") == pytest.approx(10.0 * 60**0.5, abs=0, rel=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -98,7 +98,7 @@ def test_gauge_table_convention():
     # the documented nominal inner diameters of precision dispensing tips [mm]
     documented = {18: 0.84, 20: 0.61, 21: 0.51, 22: 0.41, 23: 0.33, 25: 0.25, 27: 0.20, 30: 0.15}
     for gauge, diameter_mm in documented.items():
-        assert gauge_inner_radius(gauge) == pytest.approx(diameter_mm / 2 * 1e-3, rel=1e-15)
+        assert gauge_inner_radius(gauge) == pytest.approx(diameter_mm / 2 * 1e-3, abs=0, rel=1e-15)
     assert gauge_inner_radius(21) == 255e-6  # exact: one correctly rounded division
     assert gauge_inner_radius("21G") == gauge_inner_radius("21 ga") == gauge_inner_radius(21.0) == 255e-6
 
