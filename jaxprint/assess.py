@@ -4,7 +4,8 @@
 cells' mechanics and survival threshold, and returns an :class:`Assessment`: the printing estimates
 (residence times thesis (3.20), exit elongation rate and stress thesis (5.15)/pub3 eq. (17), critical radius
 and surviving fractions thesis (3.21)-(3.28)) and the Roscoe cell deformation and stress at every radius of
-the needle, at the largest offset (pub3 method i) and at the exit (pub3 method ii). ``jaxprint assess`` and
+the needle (for a yield-stress ink also the flow fraction of the unsheared plug; cells in the plug are
+undeformed), at the largest offset (pub3 method i) and at the exit (pub3 method ii). ``jaxprint assess`` and
 ``jaxprint demo`` format exactly this (:mod:`jaxprint.cli.demo`); a notebook can call it directly::
 
     import jaxprint as jp
@@ -25,6 +26,8 @@ from typing import Literal
 import equinox as eqx
 import numpy as np
 
+from ._pipe.yield_stress import is_yield_stress_ink
+
 __all__ = ["Cells", "Estimate", "Assessment", "assess", "check_cells", "DEFAULT_CELLS", "ESTIMATES"]
 
 #: pub3's cells (``nozzle_exit.md`` §2): the mechanics used when none are given.
@@ -36,6 +39,7 @@ DEFAULT_POINTS = 41
 ESTIMATES = (
     "mean_residence_time",
     "minimum_residence_time",
+    "plug_flux_fraction",
     "exit_elongation_rate",
     "exit_elongational_stress",
     "critical_radius",
@@ -208,6 +212,16 @@ def _estimates(solution, length, critical_stress, spread):
                 "thesis (3.20)",
             ),
         ]
+    if is_yield_stress_ink(solution.ink):  # static: the ink type
+        rows.append(
+            (
+                "plug_flux_fraction",
+                "flow fraction in the unsheared plug",
+                printing.plug_flux_fraction(solution),
+                "-",
+                "pi r_p^2 u_max/Q (printing.md)",
+            )
+        )
     rows += [
         (
             "exit_elongation_rate",

@@ -49,6 +49,7 @@ from typing import Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._design.solver import (
     STATUS_CONVERGED,
@@ -66,6 +67,7 @@ from ._design.solver import (
     minimize,
 )
 from ._numerics import check_value
+from ._pipe.yield_stress import is_yield_stress_ink
 from .rheology import AbstractInk
 
 __all__ = [
@@ -171,6 +173,7 @@ def _needle_problem(x, args: _NeedleArgs):
 
     values = {**args.fixed, **x}
     solution = _needle_solution(x, args)
+    flowing = solution.flow_rate > 0  # False below the yield stress of a yield-stress ink (no flow)
     quantities = {
         "radius": values["radius"],
         "length": values["length"],
@@ -180,6 +183,8 @@ def _needle_problem(x, args: _NeedleArgs):
         "wall_shear_stress": solution.wall_shear_stress,
         "wall_shear_rate": solution.wall_shear_rate,
         "mean_residence_time": printing.mean_residence_time(solution, values["length"]),
+        "plug_radius": solution.plug_radius,
+        "flowing": flowing,
     }
     if args.cell is not None:
         peak = _peak_cell(solution, args.cell)
@@ -189,13 +194,67 @@ def _needle_problem(x, args: _NeedleArgs):
         quantities["survival"] = _survival(solution, args)
     constraints = []
     if args.max_cell_stress is not None:
-        constraints.append(jnp.log(quantities["max_cell_von_mises_stress"] / args.max_cell_stress))
+        constraints.append(_log_ratio(quantities["max_cell_von_mises_stress"], args.max_cell_stress))
     if args.min_survival is not None:
         constraints.append(args.min_survival - quantities["survival"])
     if args.max_wall_shear_stress is not None:
         constraints.append(jnp.log(solution.wall_shear_stress / args.max_wall_shear_stress))
     c = jnp.stack(constraints) if constraints else jnp.zeros((0,), solution.flow_rate.dtype)
-    return -jnp.log(solution.flow_rate), c, quantities
+    # no flow (σ_w <= σ_y): an infinite objective, which the solver rejects as a trial (it backtracks towards
+    # the last flowing design); the double where keeps the gradient of the flowing branch finite
+    objective = jnp.where(flowing, -jnp.log(jnp.where(flowing, solution.flow_rate, 1.0)), jnp.inf)
+    return objective, c, quantities
+
+
+#: Constraint value c = ln(σ_vM/σ*) used for an unloaded cell (σ_vM = 0: a cell inside the plug of a
+#: yield-stress ink), where the logarithm is −∞: any negative value says "satisfied"; −1 keeps the
+#: augmented Lagrangian finite (the constraint is inactive there, so its value does not steer the solver).
+UNLOADED_CONSTRAINT = -1.0
+
+
+def _log_ratio(value, limit):
+    """ln(value/limit) for value > 0, ``UNLOADED_CONSTRAINT`` for value = 0 (finite value and gradient)."""
+    loaded = value > 0
+    return jnp.where(loaded, jnp.log(jnp.where(loaded, value, limit) / limit), UNLOADED_CONSTRAINT)
+
+
+def _check_flowing_box(ink, variables, fixed, initial):
+    """For a yield-stress ink with concrete bounds: ValueError unless the box holds flowing designs
+    (σ_w = Δp A/(2L) > σ_y) and the start is one of them (the objective −ln Q is infinite below σ_y)."""
+    from ._numerics import is_concrete
+
+    tau_y = ink.yield_stress()
+    if not is_concrete(tau_y, *fixed.values(), *(v.lower for v in variables), *(v.upper for v in variables)):
+        return
+    tau_y = float(np.max(np.asarray(tau_y)))
+    if tau_y <= 0:
+        return
+    by_name = {v.name: v for v in variables}
+
+    def wall_stress(values):
+        return float(values["pressure_drop"] * values["radius"] / (2.0 * values["length"]))
+
+    best = {**fixed}
+    for name, v in by_name.items():  # σ_w grows with A and Δp and falls with L
+        best[name] = float(v.lower if name == "length" else v.upper)
+    if wall_stress(best) <= tau_y:
+        raise ValueError(
+            f"{_OWNER}.needle_design: the {type(ink).__name__} ink does not flow anywhere in the design box: "
+            f"the largest wall stress Δp·A/(2L) = {wall_stress(best):g} Pa does not exceed its yield stress "
+            f"{tau_y:g} Pa; widen the bounds (larger radius or pressure drop, shorter needle)"
+        )
+    start = {**fixed}
+    for name, v in by_name.items():
+        if initial is not None and name in initial:
+            start[name] = float(initial[name])
+        else:
+            start[name] = float(v.from_unit(0.5))
+    if wall_stress(start) <= tau_y:
+        raise ValueError(
+            f"{_OWNER}.needle_design: at the start {start} the wall stress Δp·A/(2L) = {wall_stress(start):g} "
+            f"Pa does not exceed the ink's yield stress {tau_y:g} Pa (no flow, −ln Q = inf); pass an 'initial' "
+            f"design with σ_w > σ_y (e.g. {best}) or narrow the bounds"
+        )
 
 
 def _free_or_fixed(name: str, value, unit: str):
@@ -316,6 +375,8 @@ def needle_design(
         max_wall_shear_stress,
         cell,
     )
+    if is_yield_stress_ink(ink):
+        _check_flowing_box(ink, variables, args.fixed, initial)
     return minimize(
         _needle_problem,
         variables,
@@ -367,6 +428,8 @@ def _ink_problem(x, args: _InkArgs):
     """f = ln D (or ln σ_vM) of the cell at A − R_c at the required Q; c = ln(η*/η(γ̇_rest)), ln(|G|/|G*|)."""
     solution = _ink_solution(x, args)
     peak = _peak_cell(solution, args.cell)
+    # ln 0 = −inf (the most loaded cell inside the plug of a yield-stress ink) is a non-finite trial that
+    # the solver rejects: the design then stays at the last point where that cell is sheared
     if args.objective == "taylor_deformation":
         objective = jnp.log(peak.state.taylor_deformation)
     elif args.objective == "von_mises_stress":
@@ -390,6 +453,7 @@ def _ink_quantities(solution, peak, args: _InkArgs) -> dict:
         "wall_shear_rate": solution.wall_shear_rate,
         "max_cell_taylor_deformation": peak.state.taylor_deformation,
         "max_cell_von_mises_stress": peak.von_mises_stress,
+        "plug_radius": solution.plug_radius,
     }
     if args.rest_shear_rate is not None:
         out["rest_viscosity"] = solution.ink.viscosity(args.rest_shear_rate)

@@ -39,6 +39,7 @@ __all__ = [
     "residence_time",
     "mean_residence_time",
     "minimum_residence_time",
+    "plug_flux_fraction",
     # cell survival (3.21)-(3.28)
     "flux_fraction_power_law",
     "critical_radius",
@@ -112,7 +113,8 @@ def residence_time(
     """Residence time τ(r) = L/u(r) [s] of a fluid element at radius r [m] in a needle of length L [m].
 
     Thesis (3.20). Diverges at the wall: ``inf`` at r = A (set explicitly, since the piecewise velocity there
-    can be a rounding residue of ~1e-17 u_max instead of 0). ``r`` may be an array of radii in [0, A].
+    can be a rounding residue of ~1e-17 u_max instead of 0). ``r`` may be an array of radii in [0, A]. In the
+    plug r <= r_p of a yield-stress ink u = u_max, so τ = L/u_max there; ``inf`` everywhere when nothing flows.
     """
     _check_solution("residence_time", solution)
     check_value(f"{_OWNER}.residence_time", "length", length, low=0.0, low_open=True, unit="m")
@@ -125,19 +127,37 @@ def mean_residence_time(solution: PipeSolution, length: Float[ArrayLike, "*batch
     """Flow-weighted mean residence time ∫ τ u dA / ∫ u dA = L/ū [s] (thesis (3.20), ``pipe.md`` §5.1).
 
     This is the mean time the extruded material (and a uniformly distributed cell) spends in the needle.
+    τ u = L at every radius, so the identity holds for every velocity profile, a plug included; ``inf`` when
+    nothing flows (ū = 0).
     """
     _check_solution("mean_residence_time", solution)
     check_value(f"{_OWNER}.mean_residence_time", "length", length, low=0.0, low_open=True, unit="m")
-    return _as_float(length) / solution.u_avg
+    return _safe_divide(_as_float(length), solution.u_avg, jnp.inf)
 
 
 def minimum_residence_time(
     solution: PipeSolution, length: Float[ArrayLike, "*batch"]
 ) -> Float[Array, "*batch"]:
-    """Shortest residence time L/u_max [s], on the axis (thesis (3.20) at r = 0)."""
+    """Shortest residence time L/u_max [s], on the axis (thesis (3.20) at r = 0).
+
+    For a yield-stress ink this is the residence time of every cell in the plug r <= r_p (which moves rigidly
+    at u_max); ``inf`` when the ink does not flow.
+    """
     _check_solution("minimum_residence_time", solution)
     check_value(f"{_OWNER}.minimum_residence_time", "length", length, low=0.0, low_open=True, unit="m")
-    return _as_float(length) / solution.u_max
+    return _safe_divide(_as_float(length), solution.u_max, jnp.inf)
+
+
+def plug_flux_fraction(solution: PipeSolution) -> Float[Array, "*batch"]:
+    """Fraction of the flow carried by the plug of a yield-stress ink, π r_p² u_max / Q [-] (``printing.md``).
+
+    With uniformly distributed cells (thesis (3.22)) this is the fraction of the cells that cross the needle
+    unsheared (γ̇ = 0) and see only the stress σ = β r < σ_y; 0 for inks without a yield stress (and where
+    nothing flows). It equals the flux fraction ``solution.flux_fraction(r_p)`` (r_p = ``plug_radius``).
+    """
+    _check_solution("plug_flux_fraction", solution)
+    plug = jnp.pi * solution.plug_radius**2 * solution.u_max
+    return jnp.clip(_safe_divide(plug, solution.flow_rate, 0.0), 0.0, 1.0)
 
 
 # ================================================================================ cell survival (3.21-3.28)
@@ -204,6 +224,10 @@ def survival_sharp(
 
     The fraction of the flow inside r_crit = min(σ_crit/σ_w, 1)·A, ω = Q(r_crit)/Q (thesis (3.21) with
     uniform cells (3.22) and (3.25)); for a power-law ink this is (3.26). ``critical_stress`` may be an array.
+    As a function of σ_crit it is the distribution of the largest stress the cells see (the fraction of the flow
+    with σ(r) = βr <= σ_crit). With a yield-stress ink the plug r <= r_p carries the flux π r_p² u_max at
+    σ <= σ_y, so σ_crit >= σ_y keeps at least the ``plug_flux_fraction`` alive; Q(r) is the exact partial flow
+    of the plug profile.
     """
     _check_solution("survival_sharp", solution)
     check_value(f"{_OWNER}.survival_sharp", "critical_stress", critical_stress, low=0.0, unit="Pa")
@@ -303,7 +327,9 @@ def survival_gaussian(
 def exit_elongation_rate(solution: PipeSolution) -> Float[Array, "*batch"]:
     """Mean elongation rate at the nozzle exit |ε̇| ≈ (u_max − ū)/(2R) [1/s] (thesis (5.15), pub3 eq. (16)).
 
-    The plug-flow transition of the free strand takes about one diameter 2R for every rheology (pub3).
+    The plug-flow transition of the free strand takes about one diameter 2R for every rheology (pub3). For a
+    yield-stress ink u_max − ū is the velocity the plug has to lose (small when the plug fills the needle:
+    → 0 as σ_w → σ_y); 0 when nothing flows.
     """
     _check_solution("exit_elongation_rate", solution)
     return (solution.u_max - solution.u_avg) / (2.0 * solution.radius)
@@ -318,10 +344,13 @@ def exit_elongational_stress(solution: PipeSolution) -> Float[Array, "*batch"]:
     """Mean elongational stress at the nozzle exit σ_elong = η(√3 ε̇)·√3 ε̇ [Pa] (pub3 eq. (17)).
 
     Uses the solution's ink viscosity η(γ̇) at γ̇ = Ṡ = √3 |ε̇| (``exit_strain_rate``). This is pub3's
-    η·sqrt(2 Ṡ:Ṡ), not the Trouton stress 3ηε̇. For a power-law ink it equals (5.18).
+    η·sqrt(2 Ṡ:Ṡ), not the Trouton stress 3ηε̇. For a power-law ink it equals (5.18). It is evaluated as the
+    flow curve σ(Ṡ) (``ink.stress``), which is the same number and stays finite where η = ∞: for a
+    yield-stress ink σ(Ṡ) = σ_y + m Ṡⁿ (Herschel–Bulkley) for Ṡ > 0 (the strand yields as it rearranges from
+    the plug profile to plug flow) and 0 when nothing flows (Ṡ = 0).
     """
     rate = exit_strain_rate(solution)
-    return solution.ink.viscosity(rate) * rate
+    return solution.ink.stress(rate)
 
 
 def exit_elongation_rate_power_law(max_stress, m, n) -> jax.Array:

@@ -39,12 +39,17 @@ class NozzleShearProfile(eqx.Module):
 
     The local undisturbed flow at the cell centre is taken as simple shear with the local fluid stress
     σ_f(r) = −G r/2 (every generalised Newtonian ink), so Ca(r) = σ_f(r)/µ; η0 → η(γ̇(r)) and κ → γ̇(r).
+    Inside the plug r <= r_p of a yield-stress ink (γ̇ = 0, η = ∞, σ_f = βr <= σ_y) the ink around the cell
+    moves rigidly: the cell is not sheared and its state is the one at Ca = 0 (sphere, D = 0, no stress, no
+    tank treading), not the Ca = σ_f/µ that η·γ̇ = ∞·0 would suggest.
 
     Fields:
         radial_position: r [m].
         fluid_stress: σ_f(r) [Pa].
         shear_rate: γ̇(r) [1/s].
-        viscosity: η(γ̇(r)) [Pa s].
+        viscosity: η(γ̇(r)) [Pa s] (``inf`` in the plug of a yield-stress ink, as ``PipeSolution.viscosity``).
+        in_plug: True at radii r <= r_p inside the plug of a yield-stress ink (also everywhere when the ink
+            does not flow; only r = 0 for other inks, where Ca = 0 anyway).
         state: the dimensionless :class:`ShearState` at Ca(r).
         von_mises_stress: σ_vM [Pa], the cell stress.
         principal_stresses: deviatoric elastic principal stresses [Pa].
@@ -62,6 +67,7 @@ class NozzleShearProfile(eqx.Module):
     fluid_stress: jax.Array
     shear_rate: jax.Array
     viscosity: jax.Array
+    in_plug: jax.Array
     state: ShearState
     von_mises_stress: jax.Array
     principal_stresses: jax.Array
@@ -135,6 +141,9 @@ def nozzle_shear_profile(
     come from the pipe solution (η0 → η(γ̇(r)), κ → γ̇(r)); ``viscosity_ratio`` φ = η1/η(γ̇(r)) (1: the cell is
     filled with the same ink). ``shear_modulus`` µ [Pa]; ``cell_radius`` R_c [m] only flags validity
     (R_c <= r <= A − R_c). ``solver`` keywords go to :func:`steady_shear` (default throw=True).
+
+    Yield-stress inks: a cell centred in the plug r <= r_p is not sheared (Ca = 0, D = 0); outside it the
+    local state at Ca = σ_f(r)/µ = η(γ̇(r)) γ̇(r)/µ, formed from the stress, so it is finite at the plug edge.
     """
     _check_pipe("nozzle_shear_profile", solution)
     owner = f"{_OWNER}.nozzle_shear_profile"
@@ -146,7 +155,9 @@ def nozzle_shear_profile(
     rate = solution.shear_rate(r)
     viscosity = solution.viscosity(r)
     mu = _as_float(shear_modulus)
-    state = steady_shear(stress / mu, w, viscosity_ratio, **solver)
+    in_plug = r <= solution.plug_radius
+    capillary = jnp.where(in_plug, 0.0, stress / mu)
+    state = steady_shear(capillary, w, viscosity_ratio, **solver)
     invalid = ~(jnp.isfinite(mu) & (mu > 0))
     if cell_radius is None:
         valid = jnp.ones(jnp.shape(r), dtype=bool)
@@ -160,10 +171,11 @@ def nozzle_shear_profile(
         fluid_stress=stress,
         shear_rate=rate,
         viscosity=viscosity,
+        in_plug=jnp.broadcast_to(in_plug, jnp.shape(state.taylor_deformation)),
         state=state,
         von_mises_stress=mu * state.von_mises,
         principal_stresses=mu[..., None] * state.principal_stresses,
-        viscous_shear_stress=stress * state.viscous_shear_stress,
+        viscous_shear_stress=jnp.where(in_plug, 0.0, stress * state.viscous_shear_stress),
         tank_treading_frequency=rate * state.tank_treading,
         valid=valid,
         result=_combined_result(solution, invalid, state.result),
