@@ -51,6 +51,7 @@ __all__ = [
     "HerschelBulkley",
     "Bingham",
     "Casson",
+    "Regularized",
     "MODELS",
     "make_ink",
 ]
@@ -931,6 +932,84 @@ class Casson(AbstractInk):
     def valid(self):
         """σ_y >= 0, η_c > 0 (all finite)."""
         return _in_range(self.tau_y, 0.0, jnp.inf) & _positive(self.eta_c)
+
+
+class Regularized(AbstractInk):
+    """A yield-stress ink with a stated regularisation: ``viscosity`` is the finite
+    ``ink.regularized_viscosity(shear_rate, method=…, M=…, epsilon=…)`` (Papanastasiou or Bercovier–Engelman,
+    see ``HerschelBulkley.regularized_viscosity``), so solvers that need a finite viscosity at rest (the lattice
+    Boltzmann solver, ``docs/lbm.md`` "Yield-stress inks") treat it as a generalized Newtonian ink. Its flow
+    curve σ(γ̇) = η_reg(γ̇)γ̇ is strictly increasing (no yield stress: ``yield_stress()`` is 0), and ``pipe.solve``
+    of a ``Regularized`` ink is the exact flow of the regularised model (the regularisation error alone is its
+    difference from ``pipe.solve`` of ``ink``).
+
+    Fields:
+        ink: a ``HerschelBulkley`` (or ``Bingham``) or ``Casson`` ink.
+        method: ``"papanastasiou"`` (needs ``M``) or ``"bercovier-engelman"`` (needs ``epsilon``); static.
+        M: Papanastasiou stress-growth time [s] (> 0), or None.
+        epsilon: Bercovier–Engelman shear-rate scale [1/s] (> 0), or None.
+    """
+
+    ink: HerschelBulkley | Casson
+    method: Regularization = eqx.field(static=True)
+    M: jax.Array | None
+    epsilon: jax.Array | None
+
+    def __init__(self, ink, method: Regularization = "papanastasiou", *, M=None, epsilon=None):
+        if not isinstance(ink, HerschelBulkley | Casson):
+            raise ValueError(
+                f"Regularized: 'ink' must be a yield-stress ink (HerschelBulkley, Bingham, Casson), got "
+                f"{type(ink).__name__}"
+            )
+        method_, parameter = _regularization_parameter("Regularized", method, M, epsilon)
+        if (M is not None) and (epsilon is not None):
+            raise ValueError(
+                "Regularized: give 'M' (papanastasiou) or 'epsilon' (bercovier-engelman), not both"
+            )
+        self.ink, self.method = ink, method_
+        self.M = parameter if method_ == "papanastasiou" else None
+        self.epsilon = parameter if method_ == "bercovier-engelman" else None
+
+    def viscosity(self, shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        return self.ink.regularized_viscosity(shear_rate, method=self.method, M=self.M, epsilon=self.epsilon)
+
+    def log_stress(self, log_shear_rate: Float[ArrayLike, " *shape"]) -> Float[Array, " *shape"]:
+        t = jnp.asarray(log_shear_rate)
+        return jnp.log(self.viscosity(jnp.exp(t))) + t
+
+    def stress_limit(self):
+        return self.ink.stress_limit()
+
+    def log_shear_rate_scale(self):
+        """ln of the shear rate where the regularisation acts: ln(1/M) or ln ε."""
+        return -jnp.log(self.M) if self.method == "papanastasiou" else jnp.log(self.epsilon)
+
+    def _time(self):
+        """M (Papanastasiou) or 1/ε (Bercovier–Engelman) [s]: η_reg(0) − η_viscous(0) = σ_y × this."""
+        return self.M if self.method == "papanastasiou" else 1.0 / self.epsilon
+
+    def _log_shear_rate_bracket(self, log_stress):
+        # σ_reg(γ̇) lies between the viscous part alone and the viscous part plus σ_y γ̇ × time
+        # ((1 − e^{−x}) <= x, γ̇/√(γ̇² + ε²) <= γ̇/ε; for Casson √σ_reg <= √γ̇ (√η_c + √(σ_y time)))
+        ink, time = self.ink, self._time()
+        if isinstance(ink, Casson):
+            hi = log_stress - jnp.log(ink.eta_c)
+            lo = log_stress - 2.0 * jnp.log(jnp.sqrt(ink.eta_c) + jnp.sqrt(ink.tau_y * time))
+            return lo, hi
+        hi = (log_stress - jnp.log(ink.m)) / ink.n
+        plastic = jnp.where(
+            ink.tau_y > 0,
+            log_stress - jnp.log(2.0 * jnp.where(ink.tau_y > 0, ink.tau_y, 1.0) * time),
+            jnp.inf,
+        )
+        lo = jnp.minimum(plastic, (log_stress - jnp.log(2.0 * ink.m)) / ink.n)
+        return lo, hi
+
+    def _shear_rate_at_positive_stress(self, stress):
+        return invert_flow_curve(self, stress)
+
+    def valid(self):
+        return self.ink.valid() & _positive(self._time())
 
 
 MODELS: dict[str, type[AbstractInk]] = {

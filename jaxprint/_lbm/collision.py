@@ -29,7 +29,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, carreau_yasuda_viscosity, cross_viscosity
+from ..rheology import (
+    CarreauYasuda,
+    Cross,
+    Newtonian,
+    PowerLaw,
+    Regularized,
+    carreau_yasuda_viscosity,
+    cross_viscosity,
+)
 from .lattice import CS2, Lattice, c_dot, lattice, moment_norms
 
 _LOG2 = float(np.log(2.0))
@@ -157,13 +165,16 @@ def deviatoric_norm(lat: Lattice, pi):
 def ink_viscosity(ink, shear_rate):
     """η(γ̇) in the dtype of ``shear_rate`` (the rheology models' public ``viscosity`` promotes to the default
     float type; the lattice Boltzmann step must stay in its own dtype). Closed forms for the common models,
-    exp(ln σ(ln γ̇) − ln γ̇) otherwise."""
+    exp(ln σ(ln γ̇) − ln γ̇) otherwise; a ``rheology.Regularized`` yield-stress ink by its own (finite)
+    regularised viscosity."""
     if isinstance(ink, Cross):
         return cross_viscosity(ink.eta0, ink.eta_inf, ink.K, ink.alpha, shear_rate)
     if isinstance(ink, CarreauYasuda):
         return carreau_yasuda_viscosity(ink.eta0, ink.eta_inf, ink.K, ink.a1, ink.a2, shear_rate)
     if isinstance(ink, Newtonian):
         return ink.eta + 0.0 * shear_rate
+    if isinstance(ink, Regularized):  # a yield-stress ink's finite regularised viscosity (docs/lbm.md §3.4)
+        return ink.viscosity(shear_rate).astype(shear_rate.dtype)
     positive = shear_rate > 0
     safe = jnp.where(positive, shear_rate, 1.0)
     log_rate = jnp.log(safe)

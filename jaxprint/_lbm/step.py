@@ -26,7 +26,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..results import RESULTS, fail_if
-from ..rheology import AbstractInk
+from ..rheology import AbstractInk, Casson, HerschelBulkley
 from . import collision as _col
 from .boundaries import LinkTables, link_tables, stream
 from .geometry import FLUID, Geometry, box
@@ -258,6 +258,14 @@ def check_structure(
         raise ValueError("lbm: params.ink is set but the configuration is Newtonian (use newtonian=False)")
     if not config.newtonian and not isinstance(params.ink, AbstractInk):
         raise ValueError("lbm: a generalized Newtonian configuration (newtonian=False) needs params.ink")
+    if isinstance(params.ink, HerschelBulkley | Casson):
+        raise ValueError(
+            f"lbm: params.ink is a yield-stress ink ({type(params.ink).__name__}), whose viscosity is infinite at "
+            "rest; the lattice Boltzmann solver needs a stated regularisation: pass "
+            "rheology.Regularized(ink, 'papanastasiou', M=...) (M in lattice time steps; M = (eta_max - m)/tau_y "
+            "with eta_max = c_s^2 (relaxation_time_max - 1/2) puts the plug at the tau ceiling) or "
+            "rheology.Regularized(ink, 'bercovier-engelman', epsilon=...) (docs/lbm.md §3.4)"
+        )
     if config.body_force:
         if params.body_force is None or tuple(jnp.shape(params.body_force)) != (lat.dim,):
             raise ValueError(

@@ -24,7 +24,18 @@ import equinox as eqx
 import numpy as np
 
 from .._numerics import check_value
-from ..rheology import AbstractInk, CarreauYasuda, Cross, Newtonian, PowerLaw, Tabulated
+from ..rheology import (
+    AbstractInk,
+    Bingham,
+    CarreauYasuda,
+    Casson,
+    Cross,
+    HerschelBulkley,
+    Newtonian,
+    PowerLaw,
+    Regularized,
+    Tabulated,
+)
 from .lattice import CS2
 
 __all__ = ["LatticeUnits", "UnitsReport", "MACH_WARN", "MACH_LIMIT"]
@@ -216,6 +227,22 @@ class LatticeUnits:
         if isinstance(ink, PowerLaw):
             # η = m γ̇^(n−1), γ̇ = γ̇_lattice/Δt: m [Pa s^n] → m Δt^(1−n)/η_unit
             return PowerLaw(m=ink.m * self.dt ** (1.0 - ink.n) / eta, n=ink.n)
+        if isinstance(ink, Bingham):
+            return Bingham(tau_y=ink.tau_y / self._factor("stress"), eta_p=ink.m / eta)
+        if isinstance(ink, HerschelBulkley):
+            # σ_y is a stress; m γ̇ⁿ as the power law's
+            stress = self._factor("stress")
+            return HerschelBulkley(
+                tau_y=ink.tau_y / stress, m=ink.m * self.dt ** (1.0 - ink.n) / eta, n=ink.n
+            )
+        if isinstance(ink, Casson):
+            return Casson(tau_y=ink.tau_y / self._factor("stress"), eta_c=ink.eta_c / eta)
+        if isinstance(ink, Regularized):
+            # M is a time [s] → Δt units; ε a shear rate [1/s] → per Δt
+            inner = self.ink_to_lattice(ink.ink)
+            if ink.method == "papanastasiou":
+                return Regularized(inner, ink.method, M=ink.M / self.dt)
+            return Regularized(inner, ink.method, epsilon=ink.epsilon * self.dt)
         if isinstance(ink, Tabulated):
             stress = self._factor("stress")
             return eqx.tree_at(
