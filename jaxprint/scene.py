@@ -59,7 +59,10 @@ __all__ = [
 
 GeometryKind = Literal["couette", "pipe", "duct", "nozzle_exit", "contraction", "box"]
 GEOMETRIES = ("couette", "pipe", "duct", "nozzle_exit", "contraction", "box")
-INK_MODELS = {"newtonian", "cross", "carreau-yasuda", "power-law"}
+INK_MODELS = {"newtonian", "cross", "carreau-yasuda", "power-law", "herschel-bulkley", "bingham", "casson"}
+#: yield-stress inks need a stated regularisation in the scene's ink table (``docs/lbm.md`` "Yield-stress inks")
+YIELD_STRESS_MODELS = {"herschel-bulkley", "bingham", "casson"}
+REGULARIZATION_KEYS = ("regularization", "M", "epsilon")
 
 
 class SceneError(RuntimeError):
@@ -124,7 +127,10 @@ class Scene:
             ``channel_width``, ``slit_length``, ``channel_length``; box ``shape``).
         relaxation_time: τ of the fluid (Newtonian), or the reference τ at the zero-shear viscosity.
         ink: ``None`` (Newtonian) or a mapping ``{"model": "cross", "eta0": …, "K": …, "alpha": …}`` in lattice
-            units (η in ρΔx²/Δt, K in Δt), any model of :func:`jaxprint.rheology.make_ink`.
+            units (η in ρΔx²/Δt, K in Δt), any model of :func:`jaxprint.rheology.make_ink`; a yield-stress ink
+            (``herschel-bulkley``, ``bingham``, ``casson``; σ_y in ρΔx²/Δt²) also names its regularisation:
+            ``regularization = "papanastasiou"`` with ``M`` [Δt] or ``"bercovier-engelman"`` with ``epsilon``
+            [1/Δt] (:class:`jaxprint.rheology.Regularized`).
         collision: ``"bgk"``, ``"trt"`` or ``"mrt"``.
         magic: TRT magic parameter Λ = (τ⁺ − ½)(τ⁻ − ½) (``collision = "trt"`` only; BGK is TRT with
             Λ = (τ − ½)²). The steady coupled LB/IBM solution depends on Λ, not on τ separately, and at a
@@ -205,6 +211,12 @@ class Scene:
             model = str(self.ink.get("model", "")).lower()
             if model not in INK_MODELS:
                 raise ValueError(f"Scene: ink model {model!r} is not one of {sorted(INK_MODELS)}")
+            if model in YIELD_STRESS_MODELS and not ({"M", "epsilon"} & set(self.ink)):
+                raise ValueError(
+                    f"Scene: the yield-stress ink {model!r} needs a regularisation in its table: "
+                    "regularization = 'papanastasiou' with M [Δt], or 'bercovier-engelman' with epsilon [1/Δt] "
+                    "(docs/lbm.md 'Yield-stress inks')"
+                )
 
     @property
     def interval(self) -> int:
@@ -452,7 +464,20 @@ def _ink(scene: Scene):
     model = str(spec.pop("model")).lower()
     if model == "newtonian":
         raise ValueError("Scene: a Newtonian fluid is given by 'relaxation_time', not by an ink table")
-    return rheology.make_ink(model, **{k: float(v) for k, v in spec.items()})
+    regularization = {k: spec.pop(k) for k in REGULARIZATION_KEYS if k in spec}
+    ink = rheology.make_ink(model, **{k: float(v) for k, v in spec.items()})
+    if model not in YIELD_STRESS_MODELS:
+        if regularization:
+            raise ValueError(
+                f"Scene: {sorted(regularization)} apply to yield-stress inks only, not to {model!r}"
+            )
+        return ink
+    method = str(
+        regularization.pop(
+            "regularization", "papanastasiou" if "M" in regularization else "bercovier-engelman"
+        )
+    )
+    return rheology.Regularized(ink, method, **{k: float(v) for k, v in regularization.items()})
 
 
 def _viscosity(scene: Scene, ink) -> float:

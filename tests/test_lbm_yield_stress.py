@@ -204,3 +204,21 @@ def test_bingham_pipe_flow_matches_the_plug_solution(dtype):
     plug_reg = _fitted_plug_radius(r, np.asarray(reg.shear_rate_at_stress(FORCE * r / 2)), wall_rate)
     assert abs(plug_lb - plug_reg) < 0.02
     assert abs(plug_lb - float(exact.plug_radius)) < 0.15
+
+
+def test_scene_with_a_yield_stress_ink():
+    """A yield-stress ink in a scene: without a regularisation the scene is refused with a message naming what
+    to add; with one it compiles and runs finite (a smoke test: plane Couette flow is linear for any ink, so
+    the profile itself cannot test the rheology; the pipe tests above do)."""
+    import jaxprint.scene as sc
+    from jaxprint import lbm
+
+    bingham = {"model": "bingham", "tau_y": 2e-5, "eta_p": 1.0 / 6.0}
+    with pytest.raises(ValueError, match="regularisation"):
+        sc.Scene(geometry="couette", size=dict(width=10, length=4, depth=4), shear_rate=2e-3, ink=bingham)
+    scene = sc.Scene(geometry="couette", size=dict(width=10, length=4, depth=4), shear_rate=2e-3,
+                     ink={**bingham, "regularization": "papanastasiou", "M": 2000.0})  # fmt: skip
+    compiled = sc.compile_scene(scene)
+    state = compiled.run(compiled.initial_state(), 200)
+    rho, u = lbm.macroscopic(state.f)
+    assert np.all(np.isfinite(np.asarray(u))) and np.all(np.isfinite(np.asarray(rho)))
