@@ -185,7 +185,7 @@ def test_compare_ranks_every_registry_model(capsys):
     assert status == 0 and "models ranked by AICc" in out and "recommended model:" in out
     lines = out.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("rank"))
-    assert [line.split()[1] for line in lines[start + 1 : start + 5]] == ranked
+    assert [line.split()[1] for line in lines[start + 1 : start + 1 + len(ranked)]] == ranked
 
 
 def test_model_choices_follow_the_fit_registry(capsys, monkeypatch):

@@ -597,7 +597,7 @@ def test_predict_band_narrows_with_more_data():
         ({"pressure_drop": -PRESSURES}, "'pressure_drop'"),
         ({"flow_rate": np.ones(9) * 1e-9}, "'pressure_drop' and the flow rates"),
         ({"pressure_drop": PRESSURES[:3], "flow_rate": np.ones(3) * 1e-9}, "3 parameters but only 3"),
-        ({"model": "bingham"}, "unknown model 'bingham'"),
+        ({"model": "maxwell"}, "unknown model 'maxwell'"),
         ({"flow_rate": None, "mass_flow_rate": np.ones(10) * 1e-6}, "'density'"),
         ({"flow_rate": None, "mass_flow_rate": np.ones(10) * 1e-6, "density": -1.0}, "'density'"),
         ({"flow_rate": None, "mass_flow_rate": -np.ones(10), "density": 1e3}, "'mass_flow_rate'"),

@@ -178,7 +178,7 @@ def test_rotational_predict_band():
         ({"viscosity": np.r_[-1.0, np.ones(12)]}, "'viscosity'"),
         ({"viscosity": np.ones(12)}, "'shear_rate' and 'viscosity'"),
         ({"shear_rate": SHEAR_RATES[:3], "viscosity": np.ones(3)}, "3 parameters but only 3"),
-        ({"model": "herschel-bulkley"}, "unknown model 'herschel-bulkley'"),
+        ({"model": "maxwell"}, "unknown model 'maxwell'"),
         ({"residuals": "relative"}, "'residuals'"),
         ({"sigma": 0.0}, "'sigma'"),
         ({"initial": {"n": 0.5}}, "unknown initial parameter"),

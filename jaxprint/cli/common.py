@@ -437,6 +437,9 @@ PARAMETER_UNITS = {
     "a1": "-",
     "a2": "-",
     "bagley_e": "-",
+    "tau_y": "Pa",
+    "eta_p": "Pa s",
+    "eta_c": "Pa s",
 }
 #: what each parameter is, for the table (thesis (2.9)-(2.12); bagley_e in needle radii)
 PARAMETER_MEANINGS = {
@@ -449,6 +452,9 @@ PARAMETER_MEANINGS = {
     "a1": "transition sharpness",
     "a2": "shear-thinning exponent",
     "bagley_e": "Bagley end correction (radii)",
+    "tau_y": "yield stress",
+    "eta_p": "plastic viscosity",
+    "eta_c": "Casson viscosity",
 }
 #: the information criterion that ranks models (``--compare``)
 CRITERION = "aicc"

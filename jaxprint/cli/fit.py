@@ -48,7 +48,9 @@ __all__ = [
     "write_fit_plot",
 ]
 
-MODEL_CHOICES = ("cross", "carreau-yasuda", "power-law", "newtonian")
+#: the models of ``--model`` and ``--compare`` (a literal: building the parser must not import JAX; the names are
+#: keys of ``jaxprint.fit.capillary.MODELS``); the yield-stress models last
+MODEL_CHOICES = ("cross", "carreau-yasuda", "power-law", "newtonian", "herschel-bulkley", "bingham", "casson")
 
 
 # =========================================================================================== the parser
@@ -101,12 +103,14 @@ def add_fit_parser(commands) -> None:
     models.add_argument(
         "--model",
         choices=MODEL_CHOICES,
-        help="the model to fit (default cross: eta0, K, alpha; carreau-yasuda: eta0, K, a1, a2; eta_inf = 0)",
+        help="the model to fit (default cross: eta0, K, alpha; carreau-yasuda: eta0, K, a1, a2; eta_inf = 0; "
+        "yield-stress inks: herschel-bulkley: tau_y, m, n; bingham: tau_y, eta_p; casson: tau_y, eta_c)",
     )
     models.add_argument(
         "--compare",
         action="store_true",
-        help=f"fit all four models, rank them by {CRITERION_LABEL[CRITERION]} and recommend one",
+        help=f"fit all {len(MODEL_CHOICES)} models (those the data allow), rank them by "
+        f"{CRITERION_LABEL[CRITERION]} and recommend one",
     )
     model.add_argument(
         "--residuals",

@@ -12,6 +12,14 @@ Q_model − Q_i, which lets the few high-pressure points dominate: with 5 % mult
 viscosity and corner rate then drift badly because those points only constrain m = η0 K^−α and α
 (``pipe.md`` §4.5: absolute (37, 2.4, 0.75) vs log (6.99, 26.2, 0.776) for truth (6.8, 27.9, 0.78)).
 
+Yield-stress inks (Herschel–Bulkley σ_y, m, n; Bingham σ_y, η_p; Casson σ_y, η_c). Below the yield stress an
+ink does not flow (Q = 0, ln Q = −∞). Every measured point flows, so σ_y is fitted as the fraction
+φ = σ_y/σ_w,min ∈ (0, 1) of the lowest wall shear stress of the data (logit; ``_yield_stress``): no iterate
+predicts Q = 0 at a data point, the log residuals stay finite, and φ → 0 reaches σ_y = 0 continuously. The
+residuals stay on the flow-rate side, so yield-stress fits rank against Cross/Carreau–Yasuda by AICc. A yield
+stress far below the lowest wall stress (or with an interval reaching 0) is reported as not identifiable. The
+Bagley correction is not offered with these models (the wall stresses, and so the bound, would depend on e).
+
 Also here: the model-free Rabinowitsch–Mooney evaluation of the same data (:func:`rabinowitsch`) and the
 ranking of several models by information criteria (:func:`compare`).
 """
@@ -30,6 +38,7 @@ from jaxtyping import ArrayLike, Float
 
 from .. import pipe, rheology
 from .._numerics import check_value
+from . import _yield_stress
 from ._least_squares import FitResult, FitResultView, Parameter, least_squares
 
 __all__ = [
@@ -41,6 +50,8 @@ __all__ = [
     "rabinowitsch",
     "initial_guess",
     "check_fluid_data",
+    "yield_reference",
+    "unconstrained",
 ]
 
 #: fitted parameters per model name (η∞ = 0 for Cross and Carreau–Yasuda, as in pub1's 3-parameter forms)
@@ -54,8 +65,18 @@ MODELS: dict[str, tuple[Parameter, ...]] = {
         Parameter("a1", "logit", 0.05, 10.0),
         Parameter("a2", "logit", 0.0, 1.0),
     ),
+    # tau_y is fitted as the fraction σ_y/σ_ref ∈ (0, 1) of a reference stress of the data (``_yield_stress``);
+    # the fits report it in Pa
+    **_yield_stress.YIELD_STRESS_MODELS,
 }
-MODEL_ALIASES = {"cy": "carreau-yasuda", "powerlaw": "power-law", "power_law": "power-law"}
+MODEL_ALIASES = {
+    "cy": "carreau-yasuda",
+    "powerlaw": "power-law",
+    "power_law": "power-law",
+    "hb": "herschel-bulkley",
+    "herschel_bulkley": "herschel-bulkley",
+    "herschelbulkley": "herschel-bulkley",
+}
 BAGLEY = Parameter("bagley_e", "logit", 0.0, 200.0)
 
 
@@ -72,8 +93,14 @@ def _model_key(model: str) -> str:
 
 
 def make_ink(model: str, params: dict) -> rheology.AbstractInk:
-    """The rheology model of a fit (η∞ = 0 for Cross and Carreau–Yasuda)."""
+    """The rheology model of a fit (η∞ = 0 for Cross and Carreau–Yasuda; tau_y in Pa)."""
     key = _model_key(model)
+    if key == "herschel-bulkley":
+        return rheology.HerschelBulkley(tau_y=params["tau_y"], m=params["m"], n=params["n"])
+    if key == "bingham":
+        return rheology.Bingham(tau_y=params["tau_y"], eta_p=params["eta_p"])
+    if key == "casson":
+        return rheology.Casson(tau_y=params["tau_y"], eta_c=params["eta_c"])
     if key == "newtonian":
         return rheology.Newtonian(eta=params["eta"])
     if key == "power-law":
@@ -90,7 +117,19 @@ def _traced_ink(key: str, p: dict):
     return make_ink(key, p)
 
 
-def _predict_flow_rate(key, params, pressure_drop, radius, length, bagley):
+def yield_reference(data) -> float:
+    """σ_ref [Pa] of the fitted yield-stress fraction: the lowest wall shear stress Δp R/(2L) of the data."""
+    return float(
+        np.min(
+            np.asarray(data["pressure_drop"]) * np.asarray(data["radius"]) / (2 * np.asarray(data["length"]))
+        )
+    )
+
+
+def _predict_flow_rate(key, params, pressure_drop, radius, length, bagley, reference=1.0):
+    """Q [m³/s] of each point; ``params["tau_y"]`` (if any) is the fraction of ``reference`` [Pa]."""
+    if "tau_y" in params:
+        params = dict(params, tau_y=params["tau_y"] * reference)
     ink = _traced_ink(key, params)
     gradient = -pressure_drop / (length + bagley * radius)
 
@@ -224,6 +263,9 @@ def initial_guess(model: str, data: CapillaryData) -> dict:
     A power-law fit of the Rabinowitsch variables, ln σ_w against ln γ̇_app = ln(4Q/πR³) over the upper half of
     the wall stresses, gives n and m (γ̇_w = γ̇_app (3n+1)/4n); the largest apparent Newtonian viscosity
     σ_w/γ̇_app of the lowest-stress points bounds η0 from below; K follows from m = η0 K^−α (thesis (2.10)).
+    Yield-stress models (tau_y in Pa): the flow curve σ_w(γ̇_w) is extrapolated to zero shear rate — for each
+    candidate σ_y (1 … 90 % of the lowest wall stress) the other parameters follow in closed form, and the
+    candidate with the smallest error in ln σ_w wins (``_yield_stress.starting_values``).
     """
     key = _model_key(model)
     dp, q, a, l = (np.asarray(data[k]) for k in ("pressure_drop", "flow_rate", "radius", "length"))
@@ -240,6 +282,8 @@ def initial_guess(model: str, data: CapillaryData) -> dict:
     m = float(np.exp(np.median(np.log(tau[upper]) - n * np.log(rate_w[upper]))))
     eta_app = tau / rate_app
     eta_low = float(np.max(eta_app))
+    if key in _yield_stress.YIELD_STRESS_MODELS:
+        return _yield_stress.starting_values(key, tau, rate_w, yield_reference(data))
     if key == "newtonian":
         return {"eta": float(np.exp(np.median(np.log(eta_app))))}
     if key == "power-law":
@@ -284,19 +328,21 @@ class CapillaryFit(FitResultView):
         )
         key = _model_key(self.model)
         parameters = MODELS[key] + ((BAGLEY,) if "bagley_e" in self.params else ())
-        z = jnp.asarray([p.to_unconstrained(self.params[p.name]) for p in parameters])
+        reference = yield_reference(self.data) if "tau_y" in self.params else 1.0
+        z, dtheta = unconstrained(parameters, self.params, reference)
         log_value, jac = _prediction_compiled(key, parameters)(
-            z, jnp.asarray(dp), jnp.asarray(a), jnp.asarray(l)
+            jnp.asarray(z), jnp.asarray(dp), jnp.asarray(a), jnp.asarray(l), reference
         )
-        value = np.exp(np.asarray(log_value))
+        # a yield-stress ink does not flow below its yield stress: Q = 0 there (and a band of zero width)
+        flowing = np.isfinite(np.asarray(log_value))
+        value = np.where(flowing, np.exp(np.where(flowing, np.asarray(log_value), 0.0)), 0.0)
         if band is None:
             return value, None, None
         import scipy.stats
 
-        jac = np.asarray(jac)
-        dtheta = np.array([p.derivative(z[i]) for i, p in enumerate(parameters)])
+        jac = np.where(flowing[:, None], np.asarray(jac), 0.0)
         cov_z = self.result.covariance / np.outer(dtheta, dtheta)
-        sd = np.sqrt(np.einsum("ij,jk,ik->i", jac, cov_z, jac))
+        sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", jac, cov_z, jac), 0.0, None))
         if "sigma" in self.data:  # known uncertainties (absolute_sigma): normal quantile, as in the fit
             t = float(scipy.stats.norm.ppf(0.5 + band / 2))
         else:
@@ -313,12 +359,22 @@ class CapillaryFit(FitResultView):
 def _prediction_compiled(key: str, parameters: tuple):
     """Jitted (ln Q, d ln Q/dz) of a fitted model at given pressures and needles (compiled once per model)."""
 
-    def log_q(z, dp, a, l):
+    def log_q(z, dp, a, l, reference):
         theta = {p.name: p.to_physical(z[i]) for i, p in enumerate(parameters)}
         e = theta.pop("bagley_e", 0.0)
-        return jnp.log(_predict_flow_rate(key, theta, dp, a, l, e))
+        return jnp.log(_predict_flow_rate(key, theta, dp, a, l, e, reference))
 
-    return jax.jit(lambda z, dp, a, l: (log_q(z, dp, a, l), jax.jacfwd(log_q)(z, dp, a, l)))
+    return jax.jit(lambda z, dp, a, l, s: (log_q(z, dp, a, l, s), jax.jacfwd(log_q)(z, dp, a, l, s)))
+
+
+def unconstrained(parameters, params: dict, reference: float = 1.0):
+    """(z, dθ/dz) of fitted ``params`` (tau_y in Pa, the fraction of ``reference`` [Pa] inside the fit)."""
+    z, dtheta = [], []
+    for p in parameters:
+        factor = reference if p.name == "tau_y" else 1.0
+        z.append(p.to_unconstrained(params[p.name] / factor))
+        dtheta.append(p.derivative(z[-1]) * factor)
+    return np.asarray(z), np.asarray(dtheta)
 
 
 @functools.lru_cache(maxsize=64)
@@ -328,7 +384,9 @@ def _residual_function(key: str, kind: str, weighted: bool):
     def residual_fn(theta, d):
         theta = dict(theta)
         e = theta.pop("bagley_e", 0.0)
-        model_q = _predict_flow_rate(key, theta, d["pressure_drop"], d["radius"], d["length"], e)
+        model_q = _predict_flow_rate(
+            key, theta, d["pressure_drop"], d["radius"], d["length"], e, d["yield_reference"]
+        )
         if kind == "log":
             r = jnp.log(model_q) - jnp.log(d["flow_rate"])
             return r / (d["sigma"] / d["flow_rate"]) if weighted else r
@@ -399,9 +457,11 @@ def fit(
         sigma: standard deviation of each Q_i [m³/s] (or of ṁ_i with mass flow); then residuals are weighted
             and the uncertainties are absolute (χ² statistics). Without it the error scale is estimated.
         model: ``"cross"`` (η0, K, α), ``"carreau-yasuda"`` (η0, K, a1, a2), ``"power-law"`` (m, n),
-            ``"newtonian"`` (η); η∞ = 0.
+            ``"newtonian"`` (η); η∞ = 0; the yield-stress models ``"herschel-bulkley"`` (tau_y, m, n),
+            ``"bingham"`` (tau_y, eta_p), ``"casson"`` (tau_y, eta_c), with 0 < tau_y < the lowest wall stress.
         residuals: ``"log"`` (default; relative errors, see module docs) or ``"absolute"``.
-        entrance_correction: also fit a Bagley end correction e (G = −Δp/(L + eR)); needs two or more lengths.
+        entrance_correction: also fit a Bagley end correction e (G = −Δp/(L + eR)); needs two or more lengths;
+            not with the yield-stress models.
         initial: starting values (default: :func:`initial_guess`; a partial dict replaces only its entries).
         profile: profile-likelihood intervals: ``"auto"`` (for poorly identified parameters), True, False, or
             names.
@@ -424,6 +484,11 @@ def fit(
                 "fit.capillary: 'entrance_correction' needs needles of at least two different lengths (Bagley); "
                 f"got the single length {float(data['length'][0]):g} m"
             )
+        if key in _yield_stress.YIELD_STRESS_MODELS:
+            raise ValueError(
+                f"fit.capillary: 'entrance_correction' is not available for the yield-stress model {key!r} (the "
+                "bound tau_y < lowest wall stress would depend on the fitted correction); fit without it"
+            )
         parameters = parameters + (BAGLEY,)
     n_points, n_par = data["pressure_drop"].size, len(parameters)
     if n_points <= n_par:
@@ -440,10 +505,19 @@ def fit(
     unknown = sorted(set(start) - {p.name for p in parameters})
     if unknown:
         raise ValueError(f"fit.capillary: unknown initial parameter(s) {unknown} for model {key!r}")
+    reference = yield_reference(data)
+    if "tau_y" in start:
+        if not 0.0 < start["tau_y"] < reference:
+            raise ValueError(
+                f"fit.capillary: initial tau_y = {start['tau_y']!r} Pa must lie in (0, {reference:.6g}) Pa: above 0 "
+                "and below the lowest wall shear stress of the data (where every point still flows)"
+            )
+        start["tau_y"] /= reference  # the fitted fraction
     weighted = "sigma" in data
     arrays = dict(data)  # NumPy arrays: the compiled fit takes them as they are
     # O(1) absolute residuals for the optimiser's tolerances (a constant factor does not change the fit)
     arrays["scale"] = np.asarray(1.0 if weighted else float(np.exp(np.mean(np.log(data["flow_rate"])))))
+    arrays["yield_reference"] = np.asarray(reference)
     result = least_squares(
         _residual_function(key, residuals, weighted),
         parameters,
@@ -454,11 +528,15 @@ def fit(
         profile=profile,
         throw=throw,
     )
+    if "tau_y" in result.params:
+        result = _yield_stress.rescale(result, "tau_y", reference)
     ink_params = {k: v for k, v in result.params.items() if k != "bagley_e"}
     ink = make_ink(key, ink_params)
     rates = _wall_rates(ink, data, result.params.get("bagley_e", 0.0))
     # the design warnings come last, after least_squares's own (they need the wall rates, computed once here)
     found = _identifiability_warnings(key, result.params, rates)
+    if "tau_y" in result.params:
+        found += _yield_stress.identifiability_warnings(result, reference, "wall shear stress", key)
     if found:
         result = dataclasses.replace(result, warnings=result.warnings + tuple(found))
     return CapillaryFit(key, ink, result, data, residuals, rates)
@@ -482,7 +560,7 @@ def compare(
         raise ValueError(
             f"fit.capillary.compare: 'criterion' must be 'aicc', 'aic' or 'bic', got {criterion!r}"
         )
-    fits, skipped = [], []
+    fits, skipped, no_bagley = [], [], []
     dp = np.atleast_1d(np.asarray(pressure_drop, dtype=float))
     n_points = dp.size
     # distinct (pressure, needle) conditions: a model with more parameters than these is skipped, not refused
@@ -495,6 +573,9 @@ def compare(
         n_par = len(MODELS[key]) + (1 if options.get("entrance_correction") else 0)
         if n_par >= n_points or (n_par > n_conditions and n_conditions > 1):
             skipped.append(key)
+            continue
+        if options.get("entrance_correction") and key in _yield_stress.YIELD_STRESS_MODELS:
+            no_bagley.append(key)
             continue
         fits.append(fit(pressure_drop, flow_rate, model=key, **options))
     if not fits:
@@ -521,6 +602,8 @@ def compare(
         text += " Note: " + "; ".join(choice.warnings) + "."
     if skipped:
         text += f" Skipped (too few points): {', '.join(skipped)}."
+    if no_bagley:
+        text += f" Skipped (no entrance correction for yield-stress models): {', '.join(no_bagley)}."
     return fits, text
 
 

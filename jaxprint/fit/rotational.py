@@ -12,6 +12,12 @@ rheometer errors are roughly relative, so every point gets the same relative wei
 Identifiability. A Cross or Carreau–Yasuda fit needs both the zero-shear plateau (η0) and the power-law region
 (the exponent); where the data lie only beyond the corner shear rate 1/K, η0 and K trade off and only
 m = η0 K^−α is determined; where they lie only on the plateau, only η0 is. The fit says so in its warnings.
+
+Yield-stress inks: Herschel–Bulkley η = σ_y/γ̇ + m γ̇^(n−1), Bingham (n = 1, m = η_p) and Casson
+η = (√(σ_y/γ̇) + √η_c)². σ_y is fitted as the fraction of ``ROTATIONAL_MARGIN`` × the lowest measured stress
+η_i γ̇_i (logit, reaching 0 continuously; ``_yield_stress``) and reported in Pa. A yield stress far below the
+lowest measured stress (or with an interval reaching 0) is reported as not identifiable: the fit is then a
+power law (Newtonian fluid) in disguise.
 """
 
 from __future__ import annotations
@@ -28,10 +34,11 @@ from jaxtyping import ArrayLike, Float
 
 from .. import rheology
 from .._numerics import check_value
+from . import _yield_stress
 from ._least_squares import FitResult, FitResultView, least_squares
-from .capillary import MODEL_ALIASES, MODELS, make_ink
+from .capillary import MODEL_ALIASES, MODELS, make_ink, unconstrained
 
-__all__ = ["RotationalFit", "fit", "initial_guess"]
+__all__ = ["RotationalFit", "fit", "initial_guess", "yield_reference"]
 
 _OWNER = "fit.rotational"
 #: the data are called "beyond the plateau" when K γ̇ exceeds this everywhere, "on the plateau" when K γ̇ stays
@@ -76,6 +83,8 @@ def initial_guess(model: str, shear_rate: Float[ArrayLike, " n"], viscosity: Flo
     key = _model_key(model)
     rate = np.asarray(shear_rate, dtype=float)
     eta = np.asarray(viscosity, dtype=float)
+    if key in _yield_stress.YIELD_STRESS_MODELS:  # tau_y in Pa, from the flow curve σ = η γ̇
+        return _yield_stress.starting_values(key, eta * rate, rate, yield_reference(rate, eta))
     order = np.argsort(rate)
     rate, eta = rate[order], eta[order]
     log_rate, log_eta = np.log(rate), np.log(eta)
@@ -105,12 +114,21 @@ def initial_guess(model: str, shear_rate: Float[ArrayLike, " n"], viscosity: Flo
     return {"eta0": eta0, "K": K, "a1": 1.0, "a2": exponent}
 
 
+def yield_reference(shear_rate, viscosity) -> float:
+    """σ_ref [Pa] of the fitted yield-stress fraction: ``ROTATIONAL_MARGIN`` × the lowest stress η_i γ̇_i."""
+    stress = np.asarray(viscosity, dtype=float) * np.asarray(shear_rate, dtype=float)
+    return _yield_stress.ROTATIONAL_MARGIN * float(np.min(stress))
+
+
 @functools.lru_cache(maxsize=32)
 def _residual_function(key: str, kind: str, weighted: bool):
     """r(θ, data) of one model and residual kind (cached: a stable function compiles once)."""
 
     def residual_fn(theta, d):
-        ink = make_ink(key, dict(theta))
+        theta = dict(theta)
+        if "tau_y" in theta:  # the fitted fraction of the data's reference stress
+            theta["tau_y"] = theta["tau_y"] * d["yield_reference"]
+        ink = make_ink(key, theta)
         log_rate = jnp.log(d["shear_rate"])
         if kind == "log":
             # ln η = ln σ(γ̇) − ln γ̇: the model's numerically stable flow curve
@@ -176,18 +194,25 @@ class RotationalFit(FitResultView):
         rate = np.atleast_1d(np.asarray(shear_rate, dtype=float))
         check_value(f"{_OWNER}.predict", "shear_rate", rate, low=0.0, low_open=True, unit="1/s")
         parameters = MODELS[self.model]
-        z = jnp.asarray([p.to_unconstrained(self.params[p.name]) for p in parameters])
+        reference = (
+            yield_reference(self.data["shear_rate"], self.data["viscosity"])
+            if "tau_y" in self.params
+            else 1.0
+        )
+        z, dtheta = unconstrained(parameters, self.params, reference)
+        z = jnp.asarray(z)
         log_rate = jnp.log(jnp.asarray(rate))
 
         def log_eta(z_):
             theta = {p.name: p.to_physical(z_[i]) for i, p in enumerate(parameters)}
+            if "tau_y" in theta:
+                theta["tau_y"] = theta["tau_y"] * reference
             return make_ink(self.model, theta).log_stress(log_rate) - log_rate
 
         value = np.exp(np.asarray(log_eta(z)))
         if band is None:
             return value, None, None
         jac = np.asarray(jax.jacfwd(log_eta)(z))
-        dtheta = np.array([p.derivative(z[i]) for i, p in enumerate(parameters)])
         cov_z = self.result.covariance / np.outer(dtheta, dtheta)
         sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", jac, cov_z, jac), 0.0, None))
         if "sigma" in self.data:
@@ -223,7 +248,8 @@ def fit(
         shear_rate: γ̇_i [1/s], > 0.
         viscosity: η_i [Pa s], > 0.
         model: ``"cross"`` (η0, K, α), ``"carreau-yasuda"`` (η0, K, a1, a2), ``"power-law"`` (m, n),
-            ``"newtonian"`` (η); η∞ = 0.
+            ``"newtonian"`` (η); η∞ = 0; the yield-stress models ``"herschel-bulkley"`` (tau_y, m, n),
+            ``"bingham"`` (tau_y, eta_p), ``"casson"`` (tau_y, eta_c).
         sigma: standard deviation of each η_i [Pa s]; then the residuals are weighted and the uncertainties
             absolute (χ² statistics). Without it the error scale is estimated from the scatter.
         residuals: ``"log"`` (default; relative errors) or ``"absolute"``.
@@ -255,8 +281,17 @@ def fit(
     unknown = sorted(set(start) - {p.name for p in parameters})
     if unknown:
         raise ValueError(f"{_OWNER}: unknown initial parameter(s) {unknown} for model {key!r}")
+    reference = yield_reference(data["shear_rate"], data["viscosity"])
+    if "tau_y" in start:
+        if not 0.0 < start["tau_y"] < reference:
+            raise ValueError(
+                f"{_OWNER}: initial tau_y = {start['tau_y']!r} Pa must lie in (0, {reference:.6g}) Pa (above 0 and "
+                f"below {_yield_stress.ROTATIONAL_MARGIN:g} × the lowest measured stress)"
+            )
+        start["tau_y"] /= reference  # the fitted fraction
     weighted = "sigma" in data
     arrays = {k: jnp.asarray(v) for k, v in data.items()}
+    arrays["yield_reference"] = jnp.asarray(reference)
     # O(1) absolute residuals for the optimiser's tolerances (a constant factor does not change the fit)
     arrays["scale"] = jnp.asarray(1.0 if weighted else float(np.exp(np.mean(np.log(data["viscosity"])))))
     result = least_squares(
@@ -270,4 +305,9 @@ def fit(
         extra_warnings=_region_warnings(key, data["shear_rate"]),
         throw=throw,
     )
+    if "tau_y" in result.params:
+        result = _yield_stress.rescale(result, "tau_y", reference)
+        lowest = reference / _yield_stress.ROTATIONAL_MARGIN
+        found = _yield_stress.identifiability_warnings(result, lowest, "shear stress", key)
+        result = dataclasses.replace(result, warnings=result.warnings + tuple(found))
     return RotationalFit(key, make_ink(key, result.params), result, data, residuals)
