@@ -30,6 +30,10 @@ __all__ = [
     "Cross",
     "CarreauYasuda",
     "Tabulated",
+    "HerschelBulkley",
+    "Bingham",
+    "Casson",
+    "Regularized",
     "make_ink",
 ]
 __version__ = "0.1.0"
@@ -43,6 +47,10 @@ _REEXPORTS = {
     "Cross": "rheology",
     "CarreauYasuda": "rheology",
     "Tabulated": "rheology",
+    "HerschelBulkley": "rheology",
+    "Bingham": "rheology",
+    "Casson": "rheology",
+    "Regularized": "rheology",
     "make_ink": "rheology",
 }
 _SUBMODULES = frozenset(__all__) - frozenset(_REEXPORTS)
@@ -50,7 +58,18 @@ _SUBMODULES = frozenset(__all__) - frozenset(_REEXPORTS)
 if TYPE_CHECKING:  # what static tools see; at run time everything below is loaded by __getattr__
     from . import design, hyperelastic, ibm, lbm, mesh, pipe, printing, rheology, roscoe, runner, scene
     from .pipe import PipeSolution, solve
-    from .rheology import CarreauYasuda, Cross, Newtonian, PowerLaw, Tabulated, make_ink
+    from .rheology import (
+        Bingham,
+        CarreauYasuda,
+        Casson,
+        Cross,
+        HerschelBulkley,
+        Newtonian,
+        PowerLaw,
+        Regularized,
+        Tabulated,
+        make_ink,
+    )
 
 
 def __getattr__(name: str):
