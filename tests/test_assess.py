@@ -20,7 +20,8 @@ def newtonian():
 @pytest.mark.slow
 def test_estimates_closed_forms(newtonian):
     solution, cells, result = newtonian
-    assert [row[0] for row in result.estimates] == list(ESTIMATES)
+    # every estimate that applies to an ink without a yield stress, in the order of ESTIMATES
+    assert [row[0] for row in result.estimates] == [key for key in ESTIMATES if key != "plug_flux_fraction"]
     u_avg = DROP * RADIUS**2 / (8 * ETA * LENGTH)  # Hagen–Poiseuille
     # 1e-10: the exact method integrates the Newtonian flow curve to round-off
     assert result.estimate("mean_residence_time") == pytest.approx(LENGTH / u_avg, abs=0, rel=1e-10)

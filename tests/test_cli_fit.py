@@ -14,6 +14,7 @@ import pytest
 
 from jaxprint import io
 from jaxprint.cli import main
+from jaxprint.cli.fit import MODEL_CHOICES
 from jaxprint.fit import capillary
 
 
@@ -156,8 +157,9 @@ def test_compare_ranks_the_models_and_recommends_cross(capsys):
     assert "models ranked by AICc" in out and "recommendation: cross is recommended" in out
     lines = out.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("rank"))
-    ranking = [line.split()[1] for line in lines[start + 1 : start + 5]]
-    assert ranking[0] == "cross" and set(ranking) == {"cross", "carreau-yasuda", "power-law", "newtonian"}
+    ranking = [line.split()[1] for line in lines[start + 1 : start + 1 + len(MODEL_CHOICES)]]
+    # every model of the command's registry is ranked (the yield-stress ones included); Cross data: Cross first
+    assert ranking[0] == "cross" and set(ranking) == set(MODEL_CHOICES)
 
     status, out, _ = _run(capsys, DATA, *NEEDLE, *DENSITY, "--compare", "--json")
     assert status == 0
@@ -166,7 +168,7 @@ def test_compare_ranks_the_models_and_recommends_cross(capsys):
     assert result["recommendation"].startswith("cross is recommended")
     aicc = [f["aicc"] for f in result["fits"]]
     assert aicc == sorted(aicc) and all(set(f) == JSON_KEYS - {"inputs"} for f in result["fits"])
-    assert result["inputs"]["models"] == ["cross", "carreau-yasuda", "power-law", "newtonian"]
+    assert result["inputs"]["models"] == list(MODEL_CHOICES)
 
 
 # =========================================================================================== --plot

@@ -385,8 +385,8 @@ def _residual_function(key: str, kind: str, weighted: bool):
         theta = dict(theta)
         e = theta.pop("bagley_e", 0.0)
         model_q = _predict_flow_rate(
-            key, theta, d["pressure_drop"], d["radius"], d["length"], e, d["yield_reference"]
-        )
+            key, theta, d["pressure_drop"], d["radius"], d["length"], e, d.get("yield_reference", 1.0)
+        )  # yield_reference [Pa]: only the yield-stress models read it (tau_y = fraction * reference)
         if kind == "log":
             r = jnp.log(model_q) - jnp.log(d["flow_rate"])
             return r / (d["sigma"] / d["flow_rate"]) if weighted else r
