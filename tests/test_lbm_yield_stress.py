@@ -222,3 +222,36 @@ def test_scene_with_a_yield_stress_ink():
     state = compiled.run(compiled.initial_state(), 200)
     rho, u = lbm.macroscopic(state.f)
     assert np.all(np.isfinite(np.asarray(u))) and np.all(np.isfinite(np.asarray(rho)))
+
+
+@pytest.mark.slow
+def test_pipe_scene_with_a_bingham_ink_against_pipe_solve():
+    """The same Bingham pipe as a scene (`jaxprint.scene`, geometry "pipe", body force, TRT, float64) against
+    `pipe.solve` of the regularised ink. Scenes have staircase (half-way bounce-back) walls, not the curved
+    walls of the test above, so at R = 10 the error is the staircase wall's: measured 3.3 % (L2 of u over
+    u_max) and −4.2 % in the flow rate (the Cross pipe shows the same level at this resolution without curved
+    walls); bounds 4 % and 5 %."""
+    import jaxprint.scene as sc
+
+    scene = sc.Scene(
+        geometry="pipe",
+        size=dict(radius=RADIUS, length=1),
+        body_force=(0.0, 0.0, FORCE),
+        collision="trt",
+        ink={"model": "bingham", "tau_y": TAU_Y, "eta_p": ETA_P, "regularization": "papanastasiou", "M": M},
+        dtype="float64",
+    )
+    compiled = sc.compile_scene(scene)
+    state = compiled.run(compiled.initial_state(), 3000)
+    _, u = lbm.macroscopic(state.f)
+    geo = lbm.pipe(RADIUS)
+    n = geo.shape[0]
+    x = np.arange(n) - (n - 1) / 2
+    r = np.sqrt(x[:, None] ** 2 + x[None, :] ** 2)[geo.fluid[:, :, 0]]
+    uz = np.asarray(u[2, :, :, 0], float)[geo.fluid[:, :, 0]]
+    _, reg = _inks()
+    solution = pipe.solve(reg, RADIUS, pressure_gradient=-FORCE)
+    u_reg = np.asarray(solution.velocity(r))
+    assert np.all(np.isfinite(uz))
+    assert np.sqrt(np.mean((uz - u_reg) ** 2)) / float(solution.u_max) < 0.04
+    assert abs(uz.sum() / u_reg.sum() - 1) < 0.05
