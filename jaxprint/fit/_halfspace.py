@@ -745,12 +745,13 @@ def fit_indentation_curve(
     inv_sigma, absolute_sigma = _inv_sigma(owner, sigma, x.size, force_span)
     options = _options(fit_contact_point, fit_baseline, fit_baseline_tilt, contact_point, baseline, relative)
     valid = keep.astype(np.float64)
+    size = _bucket(x.size)  # the prepass on a power-of-two length (masked padding): one program per bucket
     data = _Curve(
-        tip_position=jnp.asarray(x),
-        force=jnp.asarray(f),
-        valid=jnp.asarray(valid),
-        mask=jnp.asarray(valid),
-        inv_sigma=jnp.asarray(inv_sigma),
+        tip_position=jnp.asarray(_pad(x, size)),
+        force=jnp.asarray(_pad(f, size)),
+        valid=jnp.asarray(_pad(valid, size, masked=True)),
+        mask=jnp.asarray(_pad(valid, size, masked=True)),
+        inv_sigma=jnp.asarray(_pad(np.broadcast_to(inv_sigma, x.shape), size)),
         nu=jnp.asarray(nu, _F64),
         geometry=jnp.asarray(geometry, _F64),
         length_scale=jnp.asarray(span, _F64),
@@ -776,10 +777,14 @@ def fit_indentation_curve(
             f"{owner}: {np.count_nonzero(selected)} points in the fit range cannot determine {len(parameters)} "
             "parameters; widen max_indentation/max_force/tip_position_range"
         )
-    # the last pass on the selected points only, so that N, the degrees of freedom and the intervals are right
+    # the last pass on the selected points only (so that N, the degrees of freedom and the intervals are
+    # right), padded with masked points to a power of two so that curves of similar length share one program
+    n_selected = int(np.count_nonzero(selected))
     sub = data._replace(
         **{
-            k: jnp.asarray(np.asarray(getattr(data, k))[selected])
+            k: jnp.asarray(
+                _pad(np.asarray(getattr(data, k))[selected], _bucket(n_selected), masked=k in _MASKS)
+            )
             for k in ("tip_position", "force", "valid", "mask", "inv_sigma")
         }
     )
@@ -792,6 +797,7 @@ def fit_indentation_curve(
         absolute_sigma=absolute_sigma,
         confidence_level=confidence_level,
         throw=throw,
+        n_points=n_selected,
     )
     fit = _result_in_si(fit, _si_scales(options, sub))
     E = fit.params["E"]
@@ -833,7 +839,7 @@ def fit_indentation_curve(
         geometry={entry.geometry: geometry},
         tip_position=x,
         force=f,
-        fit_mask=selected,
+        fit_mask=selected[: x.size],
         weight_contact_point=float(weight_contact_point or 0.0),
         quality=quality,
     )
@@ -925,6 +931,23 @@ def _map_one(options: _Options, absolute_sigma, data: _Curve):
     stderr = {p.name: factors[p.name] * se_z[i] for i, p in enumerate(parameters)}
     quality = _quality_numbers(params_si, data)
     return params_si, stderr, core.result, core.steps, quality, n_contact_start
+
+
+#: the fields of ``_Curve`` that mark padding (0 there); the others repeat their first entry
+_MASKS = ("valid", "mask")
+
+
+def _bucket(n: int) -> int:
+    """The padded length of a curve of ``n`` points: the next power of two, at least 256."""
+    return 1 << max(int(n - 1).bit_length(), 8)
+
+
+def _pad(values: np.ndarray, size: int, masked: bool = False) -> np.ndarray:
+    """``values`` (1-d) padded to ``size``: with 0 for a mask, else with its first entry (finite, harmless)."""
+    values = np.asarray(values, np.float64)
+    out = np.zeros(size) if masked else np.full(size, values[0])
+    out[: values.size] = values
+    return out
 
 
 #: curves per vmapped batch of :func:`fit_indentation_map` (maps with more curves are fitted in chunks)

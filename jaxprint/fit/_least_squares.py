@@ -542,6 +542,7 @@ def least_squares(
     max_steps: int = DEFAULT_MAX_STEPS,
     extra_warnings: Callable[[dict], list[str]] | None = None,
     throw: bool = False,
+    n_points: int | None = None,
 ) -> FitResult:
     """Fit ``parameters`` so that ``residual_fn(params, data)`` is small in the least-squares sense.
 
@@ -561,6 +562,10 @@ def least_squares(
             below ``STALLED_STEP_LIMIT`` (LM can sit at the optimum rejecting steps once the loss no longer
             changes above rounding).
         throw: raise (``equinox.error_if``) instead of returning a result that is not ``RESULTS.successful``.
+        n_points: the number of data points when the residual vector is padded (to reuse one compiled program
+            for data of several lengths): its first ``n_points`` entries are the data, the rest are zero for
+            every parameter value (masked). N, the degrees of freedom, the intervals and the information
+            criteria use ``n_points``; ``residuals`` holds the first ``n_points``. Default: all entries.
 
     Returns:
         :class:`FitResult`; its ``result`` is ``RESULTS.successful``, ``max_steps_reached``, ``nonfinite`` or
@@ -574,7 +579,9 @@ def least_squares(
     _, fit_z, _ = _compiled(residual_fn, parameters, ftol, xtol, gtol, max_steps)
     core = jax.device_get(fit_z(z0, data))  # one transfer of all the (small) outputs
     z, steps, r, jac_z = core.z, core.steps, core.residual, core.jacobian
-    n = int(r.shape[0])
+    n = int(r.shape[0]) if n_points is None else int(n_points)
+    if not 0 < n <= r.shape[0]:
+        raise ValueError(f"fit: n_points = {n_points} must lie in [1, {r.shape[0]}] (the residual length)")
     dof = n - n_par
     if dof < 0:
         raise ValueError(f"fit: {n} data points cannot determine {n_par} parameters ({', '.join(names)})")
@@ -681,7 +688,7 @@ def least_squares(
         confidence_intervals=intervals,
         confidence_level=confidence_level,
         profile_intervals=profiles,
-        residuals=r,
+        residuals=r[:n],
         rss=rss,
         n_points=n,
         dof=dof,
