@@ -801,3 +801,17 @@ def test_data_no_fluid_can_produce_are_refused_up_front():
         length=np.full(10, LENGTH),
     )
     capillary.check_fluid_data(two, 3)
+
+
+def test_quantiles_equal_scipy_stats():
+    """The intervals' quantiles come from scipy.special (a light import); oracle: scipy.stats' own t, norm and
+    chi2, to 1e-12 relative over the levels and degrees of freedom the fits use."""
+    import scipy.stats
+
+    from jaxprint.fit._least_squares import chi2_quantile, normal_quantile, t_quantile
+
+    for p in (0.6, 0.8, 0.9, 0.95, 0.975, 0.995):
+        assert normal_quantile(p) == pytest.approx(scipy.stats.norm.ppf(p), rel=1e-12, abs=0)
+        for dof in (1, 2, 3, 7, 30, 1000):
+            assert t_quantile(p, dof) == pytest.approx(scipy.stats.t.ppf(p, dof), rel=1e-12, abs=0)
+            assert chi2_quantile(p, dof) == pytest.approx(scipy.stats.chi2.ppf(p, dof), rel=1e-12, abs=0)

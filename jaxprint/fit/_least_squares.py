@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
-import scipy.stats
+import scipy.special
 
 from ..results import RESULTS, fail_if, raise_if_failed
 
@@ -216,6 +216,23 @@ class FitResultView:
     bic = property(lambda self: self.result.bic)
     warnings = property(lambda self: self.result.warnings)
     residuals = property(lambda self: self.result.residuals)
+
+
+# quantiles through scipy.special (imported in 0.17 s here; scipy.stats takes 0.7 s, which every fit
+# command paid at start-up): the same functions scipy.stats' t, norm and chi2 call (tested against them)
+def t_quantile(p: float, dof: float) -> float:
+    """Quantile of Student's t with ``dof`` degrees of freedom (``scipy.stats.t.ppf(p, dof)``)."""
+    return float(scipy.special.stdtrit(dof, p))
+
+
+def normal_quantile(p: float) -> float:
+    """Quantile of the standard normal distribution (``scipy.stats.norm.ppf(p)``)."""
+    return float(scipy.special.ndtri(p))
+
+
+def chi2_quantile(p: float, dof: float) -> float:
+    """Quantile of χ² with ``dof`` degrees of freedom (``scipy.stats.chi2.ppf(p, dof)``)."""
+    return float(scipy.special.chdtri(dof, 1.0 - p))
 
 
 def information_criteria(rss: float, n: int, p: int, absolute_sigma: bool) -> tuple[float, float, float]:
@@ -615,9 +632,9 @@ def least_squares(
     cov = dtheta[:, None] * cov_z * dtheta[None, :]
     se = np.where(undetermined, np.inf, np.abs(dtheta) * np.where(undetermined, 0.0, se_z))
     t = (
-        float(scipy.stats.t.ppf(0.5 + confidence_level / 2, max(dof, 1)))
+        t_quantile(0.5 + confidence_level / 2, max(dof, 1))
         if not absolute_sigma
-        else float(scipy.stats.norm.ppf(0.5 + confidence_level / 2))
+        else normal_quantile(0.5 + confidence_level / 2)
     )
     intervals = {}
     for i, p in enumerate(parameters):
@@ -661,7 +678,7 @@ def least_squares(
         to_profile = list(profile)
     profiles = {}
     if to_profile and dof > 0:
-        threshold = float(scipy.stats.chi2.ppf(confidence_level, 1))
+        threshold = chi2_quantile(confidence_level, 1)
         for name in to_profile:
             i = names.index(name)
             profiles[name] = _profile_interval(

@@ -39,7 +39,7 @@ from jaxtyping import ArrayLike, Float
 from .. import pipe, rheology
 from .._numerics import check_value
 from . import _yield_stress
-from ._least_squares import FitResult, FitResultView, Parameter, least_squares
+from ._least_squares import FitResult, FitResultView, Parameter, least_squares, normal_quantile, t_quantile
 
 __all__ = [
     "CapillaryData",
@@ -338,15 +338,13 @@ class CapillaryFit(FitResultView):
         value = np.where(flowing, np.exp(np.where(flowing, np.asarray(log_value), 0.0)), 0.0)
         if band is None:
             return value, None, None
-        import scipy.stats
-
         jac = np.where(flowing[:, None], np.asarray(jac), 0.0)
         cov_z = self.result.covariance / np.outer(dtheta, dtheta)
         sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", jac, cov_z, jac), 0.0, None))
         if "sigma" in self.data:  # known uncertainties (absolute_sigma): normal quantile, as in the fit
-            t = float(scipy.stats.norm.ppf(0.5 + band / 2))
+            t = normal_quantile(0.5 + band / 2)
         else:
-            t = float(scipy.stats.t.ppf(0.5 + band / 2, max(self.result.dof, 1)))
+            t = t_quantile(0.5 + band / 2, max(self.result.dof, 1))
         return value, value * np.exp(-t * sd), value * np.exp(t * sd)
 
     def summary(self) -> str:

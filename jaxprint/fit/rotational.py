@@ -29,13 +29,12 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.stats
 from jaxtyping import ArrayLike, Float
 
 from .. import rheology
 from .._numerics import check_value
 from . import _yield_stress
-from ._least_squares import FitResult, FitResultView, least_squares
+from ._least_squares import FitResult, FitResultView, least_squares, normal_quantile, t_quantile
 from .capillary import MODEL_ALIASES, MODELS, make_ink, unconstrained
 
 __all__ = ["RotationalFit", "fit", "initial_guess", "yield_reference"]
@@ -216,9 +215,9 @@ class RotationalFit(FitResultView):
         cov_z = self.result.covariance / np.outer(dtheta, dtheta)
         sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", jac, cov_z, jac), 0.0, None))
         if "sigma" in self.data:
-            t = float(scipy.stats.norm.ppf(0.5 + band / 2))
+            t = normal_quantile(0.5 + band / 2)
         else:
-            t = float(scipy.stats.t.ppf(0.5 + band / 2, max(self.result.dof, 1)))
+            t = t_quantile(0.5 + band / 2, max(self.result.dof, 1))
         return value, value * np.exp(-t * sd), value * np.exp(t * sd)
 
     def summary(self) -> str:

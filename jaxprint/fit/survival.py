@@ -23,12 +23,11 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.stats
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import printing
 from .._numerics import check_value
-from ._least_squares import FitResult, FitResultView, Parameter, least_squares
+from ._least_squares import FitResult, FitResultView, Parameter, least_squares, normal_quantile, t_quantile
 
 __all__ = ["SurvivalFit", "PARAMETERS", "fit", "initial_guess", "model"]
 
@@ -177,9 +176,9 @@ class SurvivalFit(FitResultView):
         cov_z = self.result.covariance / np.outer(dtheta, dtheta)
         sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", jac, cov_z, jac), 0.0, None))
         if "sigma" in self.data:
-            t = float(scipy.stats.norm.ppf(0.5 + band / 2))
+            t = normal_quantile(0.5 + band / 2)
         else:
-            t = float(scipy.stats.t.ppf(0.5 + band / 2, max(self.result.dof, 1)))
+            t = t_quantile(0.5 + band / 2, max(self.result.dof, 1))
         return value, value - t * sd, value + t * sd
 
     def summary(self) -> str:
