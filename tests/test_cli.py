@@ -370,12 +370,19 @@ def _python(code: str, **environment) -> subprocess.CompletedProcess:
 
 
 def test_building_the_parser_imports_nothing_heavy():
-    """`jaxprint --help` must answer at once: the parser (every command's) is standard library only."""
+    """`jaxprint --help` and every `COMMAND --help` must answer at once: building the parser and formatting
+    every command's and sub-command's help text is standard library only (argparse iterates each option's
+    choices for its help, which once made `fit rotational --help` import JAX)."""
     code = (
-        "import sys\n"
+        "import argparse, sys\n"
         "from jaxprint.cli.main import build_parser\n"
-        "parser = build_parser()\n"
-        "parser.format_help()\n"
+        "def walk(p):\n"
+        "    p.format_help()\n"
+        "    for a in p._actions:\n"
+        "        if isinstance(a, argparse._SubParsersAction):\n"
+        "            for sub in a.choices.values():\n"
+        "                walk(sub)\n"
+        "walk(build_parser())\n"
         f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
     )
     result = _python(code)

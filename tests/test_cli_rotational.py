@@ -18,6 +18,7 @@ import pytest
 
 from jaxprint import io
 from jaxprint.cli import main
+from jaxprint.cli.common import MODEL_CHOICES
 from jaxprint.cli.rotational import model_names
 from jaxprint.fit import capillary, rotational
 
@@ -194,12 +195,16 @@ def test_model_choices_follow_the_fit_registry(capsys, monkeypatch):
     assert status == 0 and out.startswith("usage: jaxprint fit rotational")
     words = re.sub(r"-\s+", "-", " ".join(out.split()))  # argparse wraps lines after hyphens
     assert "%(" not in out and all(name in words for name in capillary.MODELS)
-    # a model added to the registry (as the yield-stress inks will be) is offered without a change here
-    monkeypatch.setitem(capillary.MODELS, "new-ink", capillary.MODELS["power-law"])
-    status, out, _ = _run(capsys, "--help")
-    assert "new-ink" in out
+    # --help lists the constant cli.common.MODEL_CHOICES (no JAX import for a help text); it must equal the
+    # registry, while the validation of a given value reads the registry itself
+    assert sorted(MODEL_CHOICES) == sorted(capillary.MODELS)
     status, _, err = _run(capsys, DATA, "--model", "maxwell")
-    assert status == 2 and "invalid choice: 'maxwell'" in err and "'new-ink'" in err
+    assert status == 2 and "invalid choice: 'maxwell'" in err and "'herschel-bulkley'" in err
+    # a value is validated against the registry itself (an alias, a model added there)
+    monkeypatch.setitem(capillary.MODELS, "new-ink", capillary.MODELS["power-law"])
+    from jaxprint.cli.rotational import _ModelChoices
+
+    assert "new-ink" in _ModelChoices() and "cy" in _ModelChoices() and "maxwell" not in _ModelChoices()
 
 
 def test_usage_errors(capsys):

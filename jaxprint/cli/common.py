@@ -20,6 +20,7 @@ from pathlib import Path
 __all__ = [
     "PROG",
     "INK_PARAMETERS",
+    "MODEL_CHOICES",
     "NEEDLE_SIZE",
     "DRIVES",
     "CONFIG_KEYS",
@@ -57,6 +58,9 @@ __all__ = [
 
 PROG = "jaxprint"
 #: Ink parameters: option/key name -> SI unit ("" dimensionless; the power-law m is in Pa s^n).
+#: the ink models of the fit commands, in the registry's order (``jaxprint.fit.capillary.MODELS``; a test keeps
+#: the two equal): a constant here, so that the commands' --help lists them without importing JAX
+MODEL_CHOICES = ("cross", "carreau-yasuda", "power-law", "newtonian", "herschel-bulkley", "bingham", "casson")
 INK_PARAMETERS = {
     "eta": "Pa*s",
     "m": "Pa*s^n",

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 from .common import (
     CRITERION,
     CRITERION_LABEL,
+    MODEL_CHOICES,
     PARAMETER_UNITS,  # noqa: F401 (re-exported: the demo's report uses it)
     PROG,
     Entry,
@@ -50,7 +51,6 @@ __all__ = [
 
 #: the models of ``--model`` and ``--compare`` (a literal: building the parser must not import JAX; the names are
 #: keys of ``jaxprint.fit.capillary.MODELS``); the yield-stress models last
-MODEL_CHOICES = ("cross", "carreau-yasuda", "power-law", "newtonian", "herschel-bulkley", "bingham", "casson")
 
 
 # =========================================================================================== the parser

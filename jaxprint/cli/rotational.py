@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 from .common import (
     CRITERION,
     CRITERION_LABEL,
+    MODEL_CHOICES,
     check_outputs,
     fit_statistics,
     goodness_of_fit,
@@ -70,14 +71,15 @@ def _model_key(name: str) -> str:
 
 
 class _ModelChoices:
-    """``choices`` of ``--model``: the registry's names (and aliases), read when argparse checks a value or
-    shows the choices — not when the parser is built, which must not import JAX."""
+    """``choices`` of ``--model``: a given value is checked against the registry's names (and aliases); the
+    listed choices (help texts, error messages) are the constant ``cli.common.MODEL_CHOICES``, so that --help
+    does not import JAX."""
 
     def __contains__(self, value) -> bool:
         return _model_key(value) in model_names()
 
-    def __iter__(self):
-        return iter(model_names())
+    def __iter__(self):  # argparse iterates the choices for every help text: the constant list, no JAX
+        return iter(MODEL_CHOICES)
 
 
 # =========================================================================================== the parser
@@ -105,7 +107,7 @@ def add_fit_rotational_parser(experiments) -> None:
         "--model",
         metavar="MODEL",
         choices=_ModelChoices(),
-        help=f"the model to fit (default {DEFAULT_MODEL}): %(choices)s (Cross: eta0, K, alpha; "
+        help=f"the model to fit (default {DEFAULT_MODEL}): {', '.join(MODEL_CHOICES)} (Cross: eta0, K, alpha; "
         "Carreau-Yasuda: eta0, K, a1, a2; eta_inf = 0)",
     )
     models.add_argument(
