@@ -71,7 +71,9 @@ def test_hertz_probe_spec_numbers_and_inverse():
     assert float(afm.hertz_sphere(1.0, 680.0, 0.48, R, Rp)) == pytest.approx(4.7035, abs=5e-5)
     nN = {1e-6: 4.01, 2e-6: 11.35, 5e-6: 44.9, 10e-6: 126.9}
     for depth, value in nN.items():
-        assert float(afm.hertz_sphere(depth, 580.0, 0.48, R, Rp)) * 1e9 == pytest.approx(value, abs=0, rel=2e-3)
+        assert float(afm.hertz_sphere(depth, 580.0, 0.48, R, Rp)) * 1e9 == pytest.approx(
+            value, abs=0, rel=2e-3
+        )
     # S-3 inverts S-4 exactly; also with an elastic probe
     depth = np.geomspace(1e-8, 1e-5, 7)
     for kwargs in ({}, {"probe_E": 2e3, "probe_nu": 0.3}):
@@ -251,7 +253,9 @@ def test_homogeneous_equivalent_nucleus_cell():
     geometry = mesh.reference_geometry(cell)
     E = hyperelastic.per_region(geometry, (1.0, 10.0))
     E_eff = float(hyperelastic.homogeneous_equivalent_modulus(geometry, E))
-    assert E_eff == pytest.approx(2.125, abs=0, rel=0.03)  # faceted nucleus: its volume fraction is not exactly λ³
+    assert E_eff == pytest.approx(
+        2.125, abs=0, rel=0.03
+    )  # faceted nucleus: its volume fraction is not exactly λ³
     deltas = [0.1, 0.4, 0.6, 0.75]
     options = {"keep_positions": False, "max_step": 0.15}  # long substeps: fewer equilibria on the way
     inhom = afm.compress(cell, hyperelastic.NeoHookean(E, NU), deltas, **options)

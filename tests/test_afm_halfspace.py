@@ -181,7 +181,9 @@ def test_sphere_and_cone_against_sneddon_quadrature():
         assert ours == pytest.approx(float(force), abs=0, rel=1e-13), fraction
         contact = float(afm.sneddon_sphere_contact_radius(float(delta), R))
         assert contact == pytest.approx(float(a), abs=0, rel=1e-13)
-        assert float(afm.sneddon_sphere_indentation(float(a), R)) == pytest.approx(float(delta), abs=0, rel=1e-14)
+        assert float(afm.sneddon_sphere_indentation(float(a), R)) == pytest.approx(
+            float(delta), abs=0, rel=1e-14
+        )
     cot = 1 / mp.tan(mp.mpf(ALPHA))
     for a in (mp.mpf("1e-7"), mp.mpf("2e-6")):
         delta, force = _sneddon_punch(lambda rho: cot, a, E_star)
@@ -544,7 +546,11 @@ def test_real_curves_match_nanite():
             )
             assert np.all(result.converged)
             for i, f in enumerate(fits):
-                assert result.E[i] == pytest.approx(f["E"], abs=0, rel=0.01), (expected[i]["file"], model, weight)
+                assert result.E[i] == pytest.approx(f["E"], abs=0, rel=0.01), (
+                    expected[i]["file"],
+                    model,
+                    weight,
+                )
                 assert abs(result.contact_point[i] - f["contact_point_raw"]) < 2e-9
     # the 2×2 JPK force map, with nanite's default weighting
     for entry in reference["maps"]:

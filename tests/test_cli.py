@@ -160,7 +160,9 @@ def test_plot_and_csv_written_and_refused_without_force(capsys, tmp_path):
 @pytest.fixture
 def bad_csv(tmp_path):
     missing = tmp_path / "missing_column.csv"
-    missing.write_text("shear_rate,temperature\n1,2\n10,3\n")  # (a stress column is read since fit rotational)
+    missing.write_text(
+        "shear_rate,temperature\n1,2\n10,3\n"
+    )  # (a stress column is read since fit rotational)
     text = tmp_path / "text_cell.csv"
     text.write_text("shear_rate,viscosity\n1,2\n10,lots\n")
     return {

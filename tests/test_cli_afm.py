@@ -55,7 +55,9 @@ def test_simulate_writes_everything(simulated, capsys):
 
     deformed = meshio.read(meshes[-1])
     height = np.ptp(deformed.points[:, 2])
-    assert height == pytest.approx(2 * 8.6e-6 * (1 - 0.6), abs=0, rel=1e-9)  # the last point is squeezed to 40 %
+    assert height == pytest.approx(
+        2 * 8.6e-6 * (1 - 0.6), abs=0, rel=1e-9
+    )  # the last point is squeezed to 40 %
     # refuses to overwrite without --force
     status, _, err = _run(capsys, "afm", "simulate", "--radius", "8.6um", "--E", "200Pa", "--element-size", "0.3",
                           "--points", "2", "--csv", str(folder / "curve.csv"))  # fmt: skip
@@ -94,7 +96,9 @@ def test_fit_reads_units_gap_and_plots(tmp_path, capsys):
     assert status == 0, err
     result = json.loads(out)["curves"][0]
     # noise-free: exact up to the optimiser stopping rule in the flat E–w valley (~1e-6 measured)
-    assert result["E"] == pytest.approx(150.0, abs=0, rel=1e-5) and result["w"] == pytest.approx(0.25, abs=1e-4)
+    assert result["E"] == pytest.approx(150.0, abs=0, rel=1e-5) and result["w"] == pytest.approx(
+        0.25, abs=1e-4
+    )
     assert (tmp_path / "fit.png").stat().st_size > 1000
 
 

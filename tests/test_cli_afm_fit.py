@@ -58,7 +58,9 @@ def test_example_curve_matches_nanite(capsys, nanite, model, nanite_model):
         result = json.loads(out)
         assert result["model"] == model and len(result["curves"]) == 1
         curve = result["curves"][0]
-        assert curve["E"] == pytest.approx(_nanite_E(nanite, EXAMPLE.name, nanite_model, weighting), abs=0, rel=0.01)
+        assert curve["E"] == pytest.approx(
+            _nanite_E(nanite, EXAMPLE.name, nanite_model, weighting), abs=0, rel=0.01
+        )
         assert curve["E_stderr"] > 0 and curve["contact_point"] is not None and curve["nu"] == 0.5
         assert isinstance(curve["trustworthy"], bool) and isinstance(curve["reason"], str)
     default = _nanite_E(nanite, EXAMPLE.name, nanite_model, "nanite default")

@@ -230,7 +230,9 @@ def test_ink_design_minimises_cell_strain_at_the_required_flow():
     kw = dict(radius=100e-6, flow_rate=1e-9, min_rest_viscosity=5.0, rest_shear_rate=1.0)
     r = design.ink_design(INK, bounds, **kw)
     assert bool(r.converged), r.message
-    assert list(np.asarray(r.at_bound)) == [0, 1] and float(r.design["K"]) == pytest.approx(10.0, abs=0, rel=1e-15)
+    assert list(np.asarray(r.at_bound)) == [0, 1] and float(r.design["K"]) == pytest.approx(
+        10.0, abs=0, rel=1e-15
+    )
     alpha = float(INK.alpha)
     assert float(r.design["eta0"]) == pytest.approx(5.0 * (1.0 + 10.0**alpha), abs=0, rel=1e-6)
     assert float(r.quantities["rest_viscosity"]) == pytest.approx(5.0, abs=0, rel=1e-6)

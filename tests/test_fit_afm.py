@@ -101,7 +101,10 @@ def test_cached_table_matches_spec_reference(curves):
             assert _node(curves, w, delta) == pytest.approx(ref, abs=0, rel=_tolerance(delta)), (w, delta)
     for w, row in SPEC_STRESS.items():
         for delta, (stress, taylor) in row.items():
-            assert _node(curves, w, delta, "cell_stress") == pytest.approx(stress, abs=0, rel=0.03), (w, delta)
+            assert _node(curves, w, delta, "cell_stress") == pytest.approx(stress, abs=0, rel=0.03), (
+                w,
+                delta,
+            )
             assert _node(curves, w, delta, "taylor_deformation") == pytest.approx(taylor, abs=0, rel=0.03), (
                 w,
                 delta,
@@ -260,7 +263,9 @@ def test_linear_E_at_fixed_w(table):
     assert result.E == pytest.approx(180.0, abs=0, rel=1e-9)
     scan = fit_afm.scan_w(data)
     i = int(np.argmin(np.abs(scan["w"] - 0.5)))
-    assert scan["E"][i] == pytest.approx(180.0, abs=0, rel=1e-9) and scan["rss"][i] == pytest.approx(0.0, abs=1e-30)
+    assert scan["E"][i] == pytest.approx(180.0, abs=0, rel=1e-9) and scan["rss"][i] == pytest.approx(
+        0.0, abs=1e-30
+    )
 
 
 def test_fit_recovers_E_and_w_within_uncertainty(table):
@@ -310,7 +315,9 @@ def test_hertz_fit_exact_on_hertz_data():
     result = fit_afm.fit_hertz(fit_afm.AFMData(d, force, R))
     assert result.E == pytest.approx(300.0, abs=0, rel=1e-9)
     offset = fit_afm.fit_hertz(fit_afm.AFMData(d - 0.005, force, R), fit_offset=True)
-    assert offset.E == pytest.approx(300.0, abs=0, rel=1e-6) and offset.offset == pytest.approx(0.005, abs=1e-7)
+    assert offset.E == pytest.approx(300.0, abs=0, rel=1e-6) and offset.offset == pytest.approx(
+        0.005, abs=1e-7
+    )
 
 
 def test_hertz_underestimates_a_hardening_cell(table):

@@ -465,7 +465,9 @@ def test_compare_recommends_newtonian_on_newtonian_data():
     fits, text = capillary.compare(PRESSURES, q, radius=RADIUS, length=LENGTH, profile=False)
     assert text.startswith("newtonian is recommended"), text
     best = next(f for f in fits if f.model == "newtonian")
-    assert best.params["eta"] == pytest.approx(NEWTONIAN["eta"], abs=0, rel=0.05)  # ~5 standard errors at 3 %/√10
+    assert best.params["eta"] == pytest.approx(
+        NEWTONIAN["eta"], abs=0, rel=0.05
+    )  # ~5 standard errors at 3 %/√10
     # Over many data sets AICc with the Δ < 2 rule picks the power law (n ≠ 1) only when 10 ln(RSS_N/RSS_P)
     # exceeds 2 plus the AICc penalty difference 4.29, i.e. when F(1, 7) > 6.1: probability 0.043. Over 30
     # seeds the count is Binomial(30, 0.043) (mean 1.3; observed 1); more than 5 has probability 0.2 %.
@@ -558,7 +560,9 @@ def test_predict_band_closed_form_for_a_newtonian_fit():
     value, lo, hi = weighted.predict(PRESSURES)
     half = scipy.stats.norm.ppf(0.975) * 0.03 / math.sqrt(n)
     np.testing.assert_allclose(np.log(hi / value), half, rtol=1e-8)
-    assert weighted.stderr["eta"] == pytest.approx(weighted.params["eta"] * 0.03 / math.sqrt(n), abs=0, rel=1e-8)
+    assert weighted.stderr["eta"] == pytest.approx(
+        weighted.params["eta"] * 0.03 / math.sqrt(n), abs=0, rel=1e-8
+    )
 
 
 @pytest.mark.slow

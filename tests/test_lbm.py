@@ -692,7 +692,9 @@ def test_units_round_trip_and_viscosity_mapping():
         "force",
         "flow_rate",
     ):
-        assert units.to_physical(units.to_lattice(2.5, quantity), quantity) == pytest.approx(2.5, abs=0, rel=1e-14)
+        assert units.to_physical(units.to_lattice(2.5, quantity), quantity) == pytest.approx(
+            2.5, abs=0, rel=1e-14
+        )
     # stresses are divided by r, kinematics are not
     assert units.to_lattice(1.0, "stress") == pytest.approx(
         units.dt**2 / (1000.0 * units.dx**2) / 1e4, abs=0, rel=1e-14

@@ -119,7 +119,9 @@ def test_scaled(spheres):
     m = spheres[0.3]
     big = m.scaled(2.5)
     assert big.exact_volume == pytest.approx(m.exact_volume * 2.5**3)
-    assert mesh.quality(big).mesh_volume == pytest.approx(mesh.quality(m).mesh_volume * 2.5**3, abs=0, rel=1e-13)
+    assert mesh.quality(big).mesh_volume == pytest.approx(
+        mesh.quality(m).mesh_volume * 2.5**3, abs=0, rel=1e-13
+    )
     assert mesh.quality(big).volume_error == pytest.approx(mesh.quality(m).volume_error, abs=1e-13)
     with pytest.raises(ValueError, match="factor"):
         mesh.scaled(m, -1.0)

@@ -173,7 +173,9 @@ def test_tabulated_ink_exact_method():
     ref = pipe.solve(R.PowerLaw(m=m, n=n), A, pressure_gradient=G)
     # the Newtonian core (r < r_c ≈ 1e-18 m here) changes Q, u_max, γ̄ by ~(r_c/A)^(2…4): rel 1e-12
     for field in ("flow_rate", "u_max", "wall_shear_rate", "mean_shear_rate"):
-        assert float(getattr(sol, field)) == pytest.approx(float(getattr(ref, field)), abs=0, rel=1e-12), field
+        assert float(getattr(sol, field)) == pytest.approx(float(getattr(ref, field)), abs=0, rel=1e-12), (
+            field
+        )
     # the mean viscosity weights the core as r^(2−1/n) = r^-0.5, so it needs the composite closed form:
     beta = -G / 2
     eta_c = m * rate_c ** (n - 1)
@@ -215,7 +217,9 @@ def test_piecewise_tutorial_table():
         mean_viscosity=56.470,
     )
     for field, value in expected.items():
-        assert float(getattr(sol, field)) == pytest.approx(value, abs=0, rel=1e-5), field  # 5–7 printed digits
+        assert float(getattr(sol, field)) == pytest.approx(value, abs=0, rel=1e-5), (
+            field
+        )  # 5–7 printed digits
     sol = pipe.solve(ink, 1e-4, pressure_gradient=-1e7, method="piecewise", intervals=1000)
     assert int(sol.table.wall_interval) == 583
     assert float(sol.flow_rate) == pytest.approx(7.288697e-12, abs=0, rel=1e-6)
@@ -495,7 +499,9 @@ def test_near_zero_flow_rate():
         sol = pipe.solve(ink, 1e-4, flow_rate=1e-25)
         eta0 = float(ink.eta0)
         # Newtonian plateau: Q = πβA⁴/(4η0)
-        assert float(-sol.pressure_gradient) == pytest.approx(8 * eta0 * 1e-25 / (np.pi * 1e-16), abs=0, rel=1e-9)
+        assert float(-sol.pressure_gradient) == pytest.approx(
+            8 * eta0 * 1e-25 / (np.pi * 1e-16), abs=0, rel=1e-9
+        )
 
 
 # ============================================================================ bad input
