@@ -775,12 +775,6 @@ def run(args) -> int:
         elif job.family == "halfspace":
             _plot_single_halfspace(args.plot, rows[0])
         else:
-            data = cell_data
-            if data is None:
-                from ..fit import afm as fit_afm
-
-                fit = rows[0]["_fit"]
-                data = fit.data if hasattr(fit, "data") else fit_afm.AFMData([0, 1], [0, 0], job.radius)
-            _plot_cell(args.plot, rows[0], data)
+            _plot_cell(args.plot, rows[0], rows[0]["_fit"].data)  # the fitted (deformation, force) data
         print(f"wrote {args.plot}", file=sys.stderr)
     return 0
