@@ -121,16 +121,18 @@ def test_single_curve_plot_and_text(capsys, tmp_path):
     assert status == 2 and "already exists" in err
 
 
-def test_cell_model_on_an_instrument_file(capsys):
+def test_cell_model_on_an_instrument_file(capsys, tmp_path):
     """The compression cell model on a real curve: indentation from the estimated contact point, the contact
     point fitted as an offset; a finite E and w, and the contact point reported in the file's frame."""
+    image = tmp_path / "cell.png"
     status, out, err = _run(
-        capsys, "fit", "afm", EXAMPLE, "--model", "compression", "--radius", "10um", "--json"
+        capsys, "fit", "afm", EXAMPLE, "--model", "compression", "--radius", "10um", "--json", "--plot", image
     )
     assert status == 0, err
     curve = json.loads(out)["curves"][0]
     assert curve["E"] > 0 and 0.25 <= curve["w"] <= 1.0 and curve["nu"] == 0.48
     assert curve["contact_point"] == pytest.approx(curve["contact_point_estimate"], abs=2e-6)
+    assert image.stat().st_size > 1000
 
 
 @pytest.mark.parametrize(
